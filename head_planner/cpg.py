@@ -1,0 +1,140 @@
+"""CPG baseline: one oscillator per joint (eqs. 2-4) with torque feedback (13-16).
+
+Convention: the offset ε_i between oscillator i and the next one is a lag,
+φ_i - φ_{i+1} = ε_i at lock, so ε0 = ωs,0 δs reproduces eq. (1):
+θ_i = A cos φ_i with φ_i = Ωt - ωs s_i + π/2 equals A sin(ωs s_i - Ωt).
+(EQUATIONS.md writes the same coupling with ε_{i,i+1} = -ε_i.)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from head_planner.admittance import Admittance, admittance_step
+from head_planner.params import CPGParams
+
+
+@dataclass(frozen=True)
+class Oscillator:
+    """One joint's CPG state, owned by its module."""
+
+    phase: float  # φ_i (rad)
+    amplitude: float  # A_i (rad)
+    amplitude_rate: float
+    offset: float  # ε_i, lag to the next oscillator (rad), owned by this joint (eq. 15)
+    offset_rate: float
+
+
+@dataclass(frozen=True)
+class NeighborPhase:
+    """What an oscillator tells its neighbours each tick."""
+
+    phase: float
+    signed_torque: float  # τ_i sign(θ_i) (N·m)
+    offset: float  # ε_i to the next oscillator
+
+
+@dataclass(frozen=True)
+class CentralFeedback:
+    """The centralized CPG's global state (eq. 13), broadcast by the head."""
+
+    offset: float  # ε (rad)
+    offset_rate: float
+    mean_signed_torque: float  # mean_i τ_i sign(θ_i) (N·m)
+
+
+def nominal_offset(params: CPGParams, joint_spacing: float) -> float:
+    """ε0 = ωs,0 δs: the lag that gives the nominal serpenoid."""
+    return params.wave.omega_s * joint_spacing
+
+
+def uniform_spacing(joint_s: np.ndarray) -> float:
+    """δs of evenly spaced joints; the CPG's one ε needs even spacing."""
+    gaps = np.diff(np.asarray(joint_s, dtype=float))
+    if len(gaps) == 0 or not np.allclose(gaps, gaps[0], rtol=1e-9, atol=1e-12):
+        raise ValueError("the CPG needs at least two evenly spaced joints")
+    return float(gaps[0])
+
+
+def initial_oscillators(params: CPGParams, joint_s: np.ndarray, t: float = 0.0) -> list[Oscillator]:
+    """Oscillators on the steady serpenoid at time t (the trial's initial phase)."""
+    eps0 = nominal_offset(params, uniform_spacing(joint_s))
+    base = params.initial_phase + params.wave.omega_t * t + math.pi / 2
+    return [
+        Oscillator(float(base - params.wave.omega_s * s), params.wave.amplitude, 0.0, eps0, 0.0)
+        for s in np.asarray(joint_s, dtype=float)
+    ]
+
+
+def signed_torque(torque: float, angle: float) -> float:
+    """τ sign(θ), the feedback signal of eqs. (13)-(16); a missing torque gives none."""
+    if not math.isfinite(torque) or not math.isfinite(angle):
+        return 0.0
+    return float(torque * np.sign(angle))
+
+
+def central_feedback_step(
+    state: CentralFeedback, params: CPGParams, eps0: float, torques: np.ndarray, angles: np.ndarray, dt: float
+) -> CentralFeedback:
+    """Eq. (13): the global offset ε driven by the mean signed torque of the live joints."""
+    signed = [signed_torque(tau, th) for tau, th in zip(torques, angles) if math.isfinite(tau)]
+    mean = float(np.mean(signed)) if signed else 0.0
+    if params.feedback != "central":
+        return CentralFeedback(eps0, 0.0, mean)
+    force = -params.offset_feedback_gain * mean
+    deviation, rate = admittance_step(state.offset - eps0, state.offset_rate, force, params.offset_gains, dt)
+    offset = float(np.clip(eps0 + deviation, *params.offset_bounds))
+    return CentralFeedback(offset, float(rate), mean)
+
+
+def oscillator_step(
+    osc: Oscillator,
+    params: CPGParams,
+    eps0: float,
+    torque: float,
+    angle: float,
+    previous: NeighborPhase | None,
+    following: NeighborPhase | None,
+    central: CentralFeedback,
+    dt: float,
+) -> tuple[Oscillator, float, NeighborPhase]:
+    """One joint's CPG step from its own torque and its neighbours' last messages.
+
+    Returns the new oscillator, the joint setpoint θ_i = A_i cos φ_i (eq. 4) and the
+    message for the neighbours.
+    """
+    own = signed_torque(torque, angle)
+    w = params.coupling
+    if params.feedback == "central":
+        lag_to_previous = lag_to_next = central.offset
+        amplitude_force = central.mean_signed_torque
+    else:
+        lag_to_previous = previous.offset if previous is not None else eps0
+        lag_to_next = osc.offset
+        amplitude_force = own if params.feedback == "decentral" else 0.0
+    # Eq. (2), ε_{i,i-1} = +ε_{i-1} and ε_{i,i+1} = -ε_i.
+    phase_rate = params.wave.omega_t
+    if previous is not None:
+        phase_rate += w * math.sin(previous.phase - osc.phase - lag_to_previous)
+    if following is not None:
+        phase_rate += w * math.sin(following.phase - osc.phase + lag_to_next)
+    phase = osc.phase + phase_rate * dt
+    # Eqs. (3), (14), (16): Ä = a((a/4)(A0 - A) - Ȧ - g f), an eq. (7) system with M=1, B=a, K=a²/4.
+    a = params.amplitude_rate
+    amp_dev, amp_rate = admittance_step(
+        osc.amplitude - params.wave.amplitude, osc.amplitude_rate,
+        -a * params.amplitude_feedback_gain * amplitude_force, Admittance(1.0, a, a * a / 4), dt)
+    amplitude = params.wave.amplitude + float(amp_dev)
+    lo, hi = params.amplitude_bounds
+    if not lo <= amplitude <= hi:
+        amplitude, amp_rate = min(max(amplitude, lo), hi), 0.0
+    offset, offset_rate = osc.offset, osc.offset_rate
+    if params.feedback == "decentral" and following is not None:
+        # Eq. (15): the lag to the next joint, forced by both joints' signed torques.
+        force = -params.offset_feedback_gain * 0.5 * (own + following.signed_torque)
+        dev, rate = admittance_step(osc.offset - eps0, osc.offset_rate, force, params.offset_gains, dt)
+        offset, offset_rate = float(np.clip(eps0 + dev, *params.offset_bounds)), float(rate)
+    new = Oscillator(phase, amplitude, float(amp_rate), offset, offset_rate)
+    return new, amplitude * math.cos(phase), NeighborPhase(phase, own, offset)
