@@ -1,1 +1,6 @@
-"""sim_world package."""
+"""The PyBullet world that stands in for the SEA snake (issue 3).
+
+Importing the package imports nothing heavy: `sim_world.sea`, `sim_world.pegs`,
+`sim_world.metrics` and `sim_world.params` are numpy-only, so module processes may
+use them; `sim_world.world` and `sim_world.trial` import PyBullet.
+"""
