@@ -81,13 +81,14 @@ def test_window_edges_sit_on_zero_crossings(basis, joint_s):
         state = random_state(params, joint_s, rng)
         on_body = (state.edges > 0) & (state.edges < 1)
         assert on_body.sum() >= 2
-        # exact but for the far tails of the other windows' sigmoids, ~e^(-m * window length)
+        # exact but for the tails of the windows beyond the two neighbours: ~e^(-m * length)
+        tol = 2 * math.pi * math.exp(-state.steepness * np.diff(state.edges).min())
         h = shape_function(state, state.edges[on_body]) - state.offset
-        np.testing.assert_allclose(h, 0.0, atol=1e-4)
+        np.testing.assert_allclose(h, 0.0, atol=tol)
         # and the phase there is exactly the window's kπ
         from head_planner.shape import shape_terms
         phase = shape_terms(state, state.edges[on_body]).phase
-        np.testing.assert_allclose(phase, edge_phases(state)[on_body], atol=1e-4)
+        np.testing.assert_allclose(phase, edge_phases(state)[on_body], atol=tol)
     # with nominal windows (m * length = 13) the tails are far smaller
     state = initial_shape_state(params, joint_s, 0.77)
     on_body = (state.edges > 0) & (state.edges < 1)
