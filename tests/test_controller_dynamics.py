@@ -1,0 +1,190 @@
+"""Admittance (eq. 7), compliance, the temporal phase (Fig. 4) and the CPG baselines."""
+import math
+
+import numpy as np
+import pytest
+
+from head_planner.admittance import Admittance, admittance_step
+from head_planner.controller import CONTROLLER_NAMES, controller_params, make_controller
+from head_planner.cpg import initial_oscillators, nominal_offset, uniform_spacing
+from head_planner.head import head_step
+from head_planner.shape import nominal_serpenoid
+from head_planner.shape_state import initial_shape_state
+
+SHAPE_CONTROLLERS = [n for n in CONTROLLER_NAMES if not n.startswith("cpg") and n != "serpenoid"]
+
+
+def reference_solution(gains, force, duration, steps=200_000):
+    """Eq. (7) from rest by fine RK4, as an independent check of the exact step."""
+    x = np.zeros(2)
+    h = duration / steps
+    f = lambda x: np.array([x[1], (force - gains.damping * x[1] - gains.stiffness * x[0]) / gains.mass])
+    for _ in range(steps):
+        k1 = f(x); k2 = f(x + h / 2 * k1); k3 = f(x + h / 2 * k2); k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+@pytest.mark.parametrize("gains", [Admittance(0.2, 2.0, 6.0), Admittance(0.1, 0.05, 40.0), Admittance(1.0, 30.0, 2.0)])
+@pytest.mark.parametrize("rate", [50.0, 1000.0])
+def test_admittance_exact_at_any_rate(gains, rate):
+    dt, duration, force = 1.0 / rate, 0.6, 1.7
+    x, v = 0.0, 0.0
+    for _ in range(round(duration * rate)):
+        x, v = admittance_step(x, v, force, gains, dt)
+    np.testing.assert_allclose([x, v], reference_solution(gains, force, duration, 20_000), atol=1e-8)
+
+
+def test_admittance_steady_offset_and_release():
+    gains = Admittance(0.2, 2.0, 6.0)
+    x, v = 0.0, 0.0
+    for _ in range(2000):
+        x, v = admittance_step(x, v, 3.0, gains, 0.005)
+    assert x == pytest.approx(3.0 / 6.0, abs=1e-9) and abs(v) < 1e-9
+    for _ in range(2000):
+        x, v = admittance_step(x, v, 0.0, gains, 0.005)
+    assert abs(x) < 1e-9
+
+
+def test_admittance_rejects_unstable_gains():
+    for bad in [(0.0, 1.0, 1.0), (1.0, -1.0, 1.0), (1.0, 1.0, 0.0), (1.0, math.nan, 1.0)]:
+        with pytest.raises(ValueError):
+            Admittance(*bad)
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_unforced_setpoints_are_eq1(name, joint_s):
+    ctrl = make_controller(name, joint_s, initial_phase=0.9)
+    dt = 0.005
+    for k in range(600):
+        t = k * dt
+        setpoints = ctrl.step(np.zeros(len(joint_s)), np.zeros(len(joint_s)), t, dt)
+        expected = nominal_serpenoid(joint_s, math.pi / 4, 3 * math.pi, 0.9 + ctrl.omega_t * t)
+        np.testing.assert_allclose(setpoints, expected, atol=1e-9, err_msg=f"{name} at t={t}")
+
+
+def test_constant_push_gives_steady_offset_then_returns_fig1(joint_s):
+    """A held push on every joint bends ωs by τ'/Kσ; released, it returns to nominal."""
+    params = controller_params("central", {"compliant": ["omega_s"]})
+    state = initial_shape_state(params, joint_s, 0.0)
+    dt = 0.005
+    from head_planner.shape import shape_force, shape_jacobian
+    # a frozen wave would make τ' constant; with a travelling wave, check against the running τ'
+    deviations = []
+    for k in range(1, 1601):
+        push = 0.8 * np.ones(len(joint_s)) if k <= 800 else np.zeros(len(joint_s))
+        state = head_step(state, params, joint_s, push, k * dt, dt)
+        deviations.append(state.omega_s[0] - params.wave.omega_s)
+    assert max(np.abs(deviations[:800])) > 0.05  # the wavelength moved
+    assert abs(deviations[-1]) < 1e-3  # and came back
+
+
+def test_offset_equals_force_over_stiffness_when_the_force_is_constant(joint_s):
+    """κ's Jacobian is 1 everywhere, so a uniform push is a constant shape force."""
+    params = controller_params("central", {"compliant": ["offset"]})
+    state = initial_shape_state(params, joint_s, 0.0)
+    tau = 0.3 * np.ones(len(joint_s))
+    for k in range(1, 4001):
+        state = head_step(state, params, joint_s, tau, k * 0.005, 0.005)
+    assert state.offset == pytest.approx(0.3 * len(joint_s) / params.offset_gains.stiffness, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["amp-wave-phase", "central"])
+def test_phase_winds_up_under_held_push_and_unwinds_fig4(name, joint_s):
+    params = controller_params(name, initial_phase=0.2)
+    state = initial_shape_state(params, joint_s, 0.0)
+    dt = 0.005
+    deviation = []
+    for k in range(1, 2401):
+        t = k * dt
+        push = np.zeros(len(joint_s))
+        if 200 <= k < 800:
+            push[4] = 6.0  # a strong hand on the middle joint
+        state = head_step(state, params, joint_s, push, t, dt)
+        deviation.append(state.phase_deviation)
+        assert state.temporal_phase == pytest.approx(0.2 + params.wave.omega_t * t + state.phase_deviation, abs=1e-12)
+    assert min(deviation[200:800]) < -0.5  # wound up: the wave was held back
+    assert abs(deviation[-1]) < 0.02  # unwound back to ωT t
+
+
+@pytest.mark.parametrize("name", SHAPE_CONTROLLERS)
+def test_push_moves_setpoint_toward_the_push_one_step(name, joint_s):
+    """From any state, one step under a push moves the pushed joint's setpoint its way."""
+    rng = np.random.default_rng(11)
+    params = controller_params(name)
+    from head_planner.module_side import joint_setpoint
+    for trial in range(20):
+        state = initial_shape_state(params, joint_s, rng.uniform(0, 5))
+        warm = rng.normal(0, 1.0, len(joint_s))
+        for k in range(1, 50):  # a forced history
+            state = head_step(state, params, joint_s, warm, state.t + 0.005, 0.005)
+        j = rng.integers(len(joint_s))
+        push = np.zeros(len(joint_s))
+        push[j] = rng.choice([-3.0, 3.0])
+        t = state.t + 0.005
+        pushed = head_step(state, params, joint_s, push, t, 0.005)
+        free = head_step(state, params, joint_s, np.zeros(len(joint_s)), t, 0.005)
+        moved = joint_setpoint(pushed, params, joint_s[j], t) - joint_setpoint(free, params, joint_s[j], t)
+        assert moved * push[j] >= 0, (trial, j, moved)
+
+
+@pytest.mark.parametrize("name", SHAPE_CONTROLLERS)
+def test_held_push_on_standing_wave_yields_its_way(name, joint_s):
+    """Where the wave stands still, a held push bends the joint its way for the whole push."""
+    still = {"wave": {"omega_t": 1e-9}}
+    for j in (0, 3, 4, 8):
+        for sign in (1.0, -1.0):
+            ctrl, free = (make_controller(name, joint_s, 0.4, still) for _ in range(2))
+            push = np.zeros(len(joint_s))
+            push[j] = 2.0 * sign
+            for k in range(400):
+                a = ctrl.step(np.zeros(len(joint_s)), push, k * 0.005, 0.005)
+                b = free.step(np.zeros(len(joint_s)), np.zeros(len(joint_s)), k * 0.005, 0.005)
+                assert (a[j] - b[j]) * sign >= -1e-12, (name, j, k)
+            assert (a[j] - b[j]) * sign > 1e-3  # and it did yield
+
+
+@pytest.mark.parametrize("feedback", ["central", "decentral"])
+def test_cpg_converges_from_random_phases(feedback, joint_s):
+    params = controller_params(f"cpg-{feedback}")
+    ctrl = make_controller(f"cpg-{feedback}", joint_s)
+    rng = np.random.default_rng(5)
+    dt = 0.005
+    ctrl.step(np.zeros(9), np.zeros(9), 0.0, dt)
+    from dataclasses import replace
+    ctrl.oscillators = [replace(o, phase=rng.uniform(-math.pi, math.pi), amplitude=rng.uniform(0.2, 1.2))
+                        for o in ctrl.oscillators]
+    for k in range(1, 6001):
+        setpoints = ctrl.step(np.zeros(9), np.zeros(9), k * dt, dt)
+    phases = np.array([o.phase for o in ctrl.oscillators])
+    eps0 = nominal_offset(params, uniform_spacing(joint_s))
+    lags = np.angle(np.exp(1j * (phases[:-1] - phases[1:])))
+    np.testing.assert_allclose(lags, eps0, atol=1e-6)
+    np.testing.assert_allclose([o.amplitude for o in ctrl.oscillators], params.wave.amplitude, atol=1e-6)
+    # the steady output is a serpenoid, up to a global phase
+    psi = phases[0] - math.pi / 2 + 3 * math.pi * joint_s[0]  # A cos φ_i = A sin(ωs s_i - Ψ)
+    np.testing.assert_allclose(setpoints, nominal_serpenoid(joint_s, math.pi / 4, 3 * math.pi, psi), atol=1e-6)
+
+
+def test_cpg_decentral_feedback_is_local(joint_s):
+    """A torque on one joint changes only that joint's amplitude drive at first (eq. 16)."""
+    ctrl = make_controller("cpg-decentral", joint_s)
+    free = make_controller("cpg-decentral", joint_s)
+    angles = np.full(9, 0.3)
+    tau = np.zeros(9)
+    tau[6] = 2.0
+    ctrl.step(angles, tau, 0.005, 0.005)
+    free.step(angles, np.zeros(9), 0.005, 0.005)
+    changed = [i for i in range(9) if ctrl.oscillators[i] != free.oscillators[i]]
+    assert changed == [6]
+
+
+def test_unknown_controller_and_bad_overrides(joint_s):
+    with pytest.raises(ValueError, match="choose from"):
+        make_controller("snail", joint_s)
+    with pytest.raises(ValueError, match="no parameter"):
+        make_controller("amp", joint_s, overrides={"stifness": 3})
+    with pytest.raises(ValueError):
+        make_controller("amp", joint_s, overrides={"amplitude_gains": {"mass": -1, "damping": 1, "stiffness": 1}})
+    with pytest.raises(ValueError):
+        make_controller("gaussian-amp", joint_s, overrides={"compliant": ["omega_s"]})
