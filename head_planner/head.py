@@ -13,9 +13,8 @@ def _comply(value, rate, nominal, force, gains: Admittance, dt: float, bounds=No
     """One eq. (7) step of a parameter about its nominal; a bound stops it and its rate."""
     deviation, rate = admittance_step(np.asarray(value) - nominal, np.asarray(rate), force, gains, dt)
     value = nominal + deviation
-    if bounds is not None:
-        lo, hi = bounds
-        clipped = np.clip(value, lo, hi)
+    if bounds is not None and (value.min() < bounds[0] or value.max() > bounds[1]):
+        clipped = np.clip(value, *bounds)
         rate = np.where(clipped != value, 0.0, rate)
         value = clipped
     return value, rate
@@ -29,8 +28,7 @@ def head_step(
     joint_torque is τext, the torque the environment applies to each active joint
     (N·m); a NaN (a silent module) contributes no shape force.
     """
-    tau = np.asarray(joint_torque, dtype=float)
-    tau = np.where(np.isfinite(tau), tau, 0.0)
+    tau = np.nan_to_num(np.asarray(joint_torque, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
     force = shape_force(shape_jacobian(state, joint_s), tau)
     wave, compliant = params.wave, params.compliant
     changes = {}

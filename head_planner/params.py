@@ -41,7 +41,7 @@ class ShapeParams:
     basis: str = "halfwave"
     compliant: frozenset = frozenset({"amplitude", "omega_s", "phase"})
     amplitude_gains: Admittance = Admittance(mass=0.2, damping=2.0, stiffness=6.0)
-    omega_s_gains: Admittance = Admittance(mass=0.1, damping=0.8, stiffness=1.5)
+    omega_s_gains: Admittance = Admittance(mass=0.015, damping=0.11, stiffness=0.2)
     phase_gains: Admittance = Admittance(mass=0.25, damping=1.5, stiffness=1.0)
     offset_gains: Admittance = Admittance(mass=0.1, damping=1.0, stiffness=5.0)
     steepness: float = 40.0  # m of eq. (11), per body length

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from head_planner.params import ShapeParams, window_padding
-from head_planner.windows import fixed_edges, maintain_windows, travelling_edges
+from head_planner.windows import fixed_edges, head_window, maintain_windows, travelling_edges
 
 
 @dataclass(frozen=True)
@@ -99,7 +99,11 @@ def advance_state(state: ShapeState, params: ShapeParams, t: float) -> ShapeStat
     elapsed = t - state.t
     if elapsed == 0.0:
         return state
-    return with_phase(
-        state, params, state.temporal_phase + state.phase_rate * elapsed, t=t,
-        phase_deviation=state.phase_deviation + state.phase_deviation_rate * elapsed,
-    )
+    phase = state.temporal_phase + state.phase_rate * elapsed
+    changes = {"t": t, "phase_deviation": state.phase_deviation + state.phase_deviation_rate * elapsed}
+    if state.travelling and 0 <= head_window(phase, state.first_index) < state.n_windows:
+        # Fast path for a module: same windows, re-anchored, while they still cover the body.
+        edges = travelling_edges(phase, state.first_index, state.omega_s)
+        if edges[0] <= -0.5 * window_padding(params):
+            return replace(state, temporal_phase=phase, edges=edges, **changes)
+    return with_phase(state, params, phase, **changes)

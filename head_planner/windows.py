@@ -50,11 +50,10 @@ def travelling_edge_derivatives(
     """∂e/∂ωs ((W+1) x W) and ∂e/∂Ωt (the same for every edge) of travelling_edges."""
     h = head_window(temporal_phase, first_index)
     w = len(omega_s)
-    j = np.arange(w + 1)[:, None]
-    col = np.arange(w)[None, :]
-    length_derivative = -math.pi / omega_s**2
-    d_edges = length_derivative[None, :] * ((col < j).astype(float) - (col < h).astype(float))
-    d_edges[:, h] += -edges[h] / omega_s[h]
+    # edge j moves with window l's length if l lies between the head window and j
+    ahead = np.tri(w + 1, w, -1) - (np.arange(w) < h)
+    d_edges = ahead * (-math.pi / omega_s**2)
+    d_edges[:, h] -= edges[h] / omega_s[h]
     return d_edges, 1.0 / omega_s[h]
 
 
@@ -86,6 +85,7 @@ def maintain_windows(
         for name in cols:
             cols[name] = np.concatenate((np.full(count, birth[name]), cols[name]))
 
+    slack = 0.1 * pad  # hysteresis: a window is retired a little past where one is born
     h = head_window(temporal_phase, first_index)
     if h < 0:  # the head ran ahead of the first window: windows born at the head
         prepend(-h)
@@ -97,12 +97,12 @@ def maintain_windows(
         if edges[0] > -pad:
             prepend(1)
             first_index -= 1
-        elif len(edges) > 2 and edges[1] <= -pad and head_window(temporal_phase, first_index) > 0:
+        elif len(edges) > 2 and edges[1] <= -pad - slack and head_window(temporal_phase, first_index) > 0:
             cols = {name: v[1:] for name, v in cols.items()}
             first_index += 1
         elif edges[-1] < 1.0 + pad:
             cols = {name: np.append(v, birth[name]) for name, v in cols.items()}
-        elif len(edges) > 2 and edges[-2] >= 1.0 + pad:
+        elif len(edges) > 2 and edges[-2] >= 1.0 + pad + slack:
             cols = {name: v[:-1] for name, v in cols.items()}
         else:
             return first_index, cols, edges
