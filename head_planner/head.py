@@ -28,10 +28,12 @@ def head_step(
     joint_torque is τext, the torque the environment applies to each active joint
     (N·m); a NaN (a silent module) contributes no shape force.
     """
-    tau = np.nan_to_num(np.asarray(joint_torque, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
-    force = shape_force(shape_jacobian(state, joint_s), tau)
     wave, compliant = params.wave, params.compliant
     changes = {}
+    if compliant:
+        tau = np.asarray(joint_torque, dtype=float)
+        tau = np.where(np.isfinite(tau), tau, 0.0)
+        force = shape_force(shape_jacobian(state, joint_s, with_omega_s="omega_s" in compliant), tau)
     if "amplitude" in compliant:
         changes["amplitude"], changes["amplitude_rate"] = _comply(
             state.amplitude, state.amplitude_rate, wave.amplitude, force.amplitude,
@@ -41,15 +43,14 @@ def head_step(
             state.omega_s, state.omega_s_rate, wave.omega_s, force.omega_s,
             params.omega_s_gains, dt, params.omega_s_bounds)
     if "offset" in compliant:
-        offset, offset_rate = _comply(state.offset, state.offset_rate, wave.offset, force.offset,
-                                      params.offset_gains, dt)
-        changes["offset"], changes["offset_rate"] = float(offset), float(offset_rate)
+        offset, offset_rate = admittance_step(state.offset - wave.offset, state.offset_rate,
+                                              float(force.offset), params.offset_gains, dt)
+        changes["offset"], changes["offset_rate"] = wave.offset + offset, offset_rate
     deviation, deviation_rate = state.phase_deviation, state.phase_deviation_rate
     if "phase" in compliant:
         # Deviation form of eq. (7) about the moving nominal ωT t (EQUATIONS.md).
-        deviation, deviation_rate = _comply(deviation, deviation_rate, 0.0, force.temporal_phase,
-                                            params.phase_gains, dt)
-        deviation, deviation_rate = float(deviation), float(deviation_rate)
+        deviation, deviation_rate = admittance_step(deviation, deviation_rate, float(force.temporal_phase),
+                                                    params.phase_gains, dt)
     phase = params.initial_phase + wave.omega_t * t + deviation
     return with_phase(
         state, params, phase, t=t, phase_rate=wave.omega_t + deviation_rate,

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from head_planner.shape_state import ShapeState
-from head_planner.windows import activation_windows, sigmoid, travelling_edge_derivatives
+from head_planner.windows import head_window, sigmoid, travelling_edge_derivatives
 
 
 def _gaussian_weights(state: ShapeState, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -84,8 +84,11 @@ def _neighbour_difference(values: np.ndarray) -> np.ndarray:
     return padded[:-1] - padded[1:]
 
 
-def shape_jacobian(state: ShapeState, s: np.ndarray) -> ShapeJacobian:
-    """Analytic ∂h/∂σ at joints s, edges moving with ωs and Ωt for travelling windows."""
+def shape_jacobian(state: ShapeState, s: np.ndarray, with_omega_s: bool = True) -> ShapeJacobian:
+    """Analytic ∂h/∂σ at joints s, edges moving with ωs and Ωt for travelling windows.
+
+    with_omega_s=False leaves the ωs block zero, for controllers whose ωs is rigid.
+    """
     terms = shape_terms(state, s)
     sin_phi, cos_phi = np.sin(terms.phase), np.cos(terms.phase)
     n = len(terms.s)
@@ -112,12 +115,12 @@ def shape_jacobian(state: ShapeState, s: np.ndarray) -> ShapeJacobian:
     starts = np.concatenate((terms.windows * state.omega_s[None, :], np.zeros((n, 1))), axis=1)
     edge_phase = slope * (laws[:, :-1] - laws[:, 1:]) - starts  # ∂φ/∂e_j
     edge_amplitude = slope * _neighbour_difference(state.amplitude)  # ∂A/∂e_j
-    d_edges, d_edges_phase = travelling_edge_derivatives(
-        state.temporal_phase, state.first_index, state.omega_s, state.edges
-    )
     along_edges = a_cos[:, None] * edge_phase + sin_phi[:, None] * edge_amplitude
+    d_phase = along_edges.sum(axis=1) / state.omega_s[head_window(state.temporal_phase, state.first_index)]
+    if not with_omega_s:
+        return ShapeJacobian(d_amplitude, np.zeros_like(d_amplitude), d_phase, np.ones(n))
+    d_edges, _ = travelling_edge_derivatives(state.temporal_phase, state.first_index, state.omega_s, state.edges)
     d_omega = a_cos[:, None] * own_slope + along_edges @ d_edges
-    d_phase = along_edges.sum(axis=1) * d_edges_phase
     return ShapeJacobian(d_amplitude, d_omega, d_phase, np.ones(n))
 
 
