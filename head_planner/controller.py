@@ -87,27 +87,32 @@ class InProcessController:
         return self.params.wave.omega_t
 
     def step(self, joint_angles: np.ndarray, joint_torques: np.ndarray, t: float, dt: float) -> np.ndarray:
-        """Head step then every module's update; returns the active joints' setpoints (rad)."""
+        """One control tick at time t: every module's update, then the head's step for t + dt.
+
+        This is the distributed dataflow: modules act on the head's last broadcast (made
+        for this tick from the previous tick's feedback) while the head turns this tick's
+        feedback into the broadcast for the next. Returns the active joints' setpoints (rad).
+        """
         angles = np.asarray(joint_angles, dtype=float)
         torques = np.asarray(joint_torques, dtype=float)
         if len(angles) != len(self.joint_s) or len(torques) != len(self.joint_s):
             raise ValueError(f"expected {len(self.joint_s)} joint angles and torques")
         setpoints = self._cpg_step(angles, torques, t, dt) if self.is_cpg else self._shape_step(torques, t, dt)
-        if self.record:
-            self._record(t, setpoints)
         return setpoints
 
     def _shape_step(self, torques: np.ndarray, t: float, dt: float) -> np.ndarray:
         if self.state is None:
-            self.state = initial_shape_state(self.params, self.joint_s, t - dt)
-        self.state = head_step(self.state, self.params, self.joint_s, torques, t, dt)
-        return np.array([joint_setpoint(self.state, self.params, s, t) for s in self.joint_s])
+            self.state = initial_shape_state(self.params, self.joint_s, t)
+        setpoints = np.array([joint_setpoint(self.state, self.params, s, t) for s in self.joint_s])
+        if self.record:
+            self._record(t, setpoints)
+        self.state = head_step(self.state, self.params, self.joint_s, torques, t + dt, dt)
+        return setpoints
 
     def _cpg_step(self, angles: np.ndarray, torques: np.ndarray, t: float, dt: float) -> np.ndarray:
         if self.oscillators is None:
             self.oscillators = initial_oscillators(self.params, self.joint_s, t - dt)
             self.messages = [NeighborPhase(o.phase, 0.0, o.offset) for o in self.oscillators]
-        self.central = central_feedback_step(self.central, self.params, self.eps0, torques, angles, dt)
         n = len(self.joint_s)
         previous_messages = list(self.messages)  # Jacobi: everyone reads last tick's messages
         setpoints = np.empty(n)
@@ -116,6 +121,10 @@ class InProcessController:
                 self.oscillators[i], self.params, self.eps0, self.central, float(torques[i]), float(angles[i]),
                 previous_messages[i - 1] if i > 0 else None,
                 previous_messages[i + 1] if i + 1 < n else None, dt)
+        if self.record:
+            self._record(t, setpoints)
+        # the head: this tick's feedback -> the global offset the modules use next tick
+        self.central = central_feedback_step(self.central, self.params, self.eps0, torques, angles, dt)
         return setpoints
 
     def _record(self, t: float, setpoints: np.ndarray) -> None:

@@ -68,13 +68,13 @@ def test_in_process_controller_is_the_composition(name, joint_s):
     params = controller_params(name, initial_phase=0.5)
     rng = np.random.default_rng(1)
     dt = 0.005
-    state = initial_shape_state(params, joint_s, -dt)
+    state = initial_shape_state(params, joint_s, 0.0)
     for k in range(200):
         t = k * dt
         tau = rng.normal(0, 1.5, len(joint_s))
         out = ctrl.step(np.zeros(len(joint_s)), tau, t, dt)
-        state = head_step(state, params, joint_s, tau, t, dt)
-        expected = [joint_setpoint(state, params, s, t) for s in joint_s]
+        expected = [joint_setpoint(state, params, s, t) for s in joint_s]  # last broadcast
+        state = head_step(state, params, joint_s, tau, t + dt, dt)  # next broadcast
         assert out.tolist() == expected  # bit for bit
 
 
