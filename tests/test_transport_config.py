@@ -1,0 +1,120 @@
+"""Session factory: safe defaults, flags over file, clear errors for bad config files."""
+import argparse
+import json
+
+import pytest
+
+from transport import config
+from transport.config import ConfigError, add_config_arguments, config_from_args, summary
+
+
+def conf_for(argv):
+    parser = add_config_arguments(argparse.ArgumentParser())
+    return summary(config_from_args(parser.parse_args(argv)))
+
+
+def test_defaults_are_peer_loopback_hub_no_multicast_short_lease():
+    s = conf_for([])
+    assert s["mode"] == "peer"
+    assert s["scouting/multicast/enabled"] is False
+    assert s["listen/endpoints"] == [config.DEFAULT_LISTEN] == ["tcp/127.0.0.1:0"]
+    assert s["connect/endpoints"] == [config.DEFAULT_HUB]
+    assert s["scouting/gossip/enabled"] is True
+    assert s["transport/link/tx/lease"] == 1000
+    assert s["transport/link/tx/keep_alive"] == 4
+
+
+def test_every_endpoint_is_explicit_loopback_by_default():
+    for argv in ([], ["--serve-hub"], ["--mode", "client"], ["--mode", "router"]):
+        s = conf_for(argv)
+        eps = s["connect/endpoints"] + (s["listen/endpoints"] if isinstance(s["listen/endpoints"], list) else [])
+        assert all(e.startswith("tcp/127.0.0.1:") for e in eps), (argv, eps)
+        assert s["scouting/multicast/enabled"] is False
+
+
+def test_hub_roles():
+    hub = conf_for(["--serve-hub", "--hub", "tcp/127.0.0.1:17000"])
+    assert hub["listen/endpoints"] == ["tcp/127.0.0.1:17000"] and hub["connect/endpoints"] == []
+    peer = conf_for(["--hub", "tcp/127.0.0.1:17000"])
+    assert peer["connect/endpoints"] == ["tcp/127.0.0.1:17000"]
+    router = conf_for(["--mode", "router"])
+    assert router["listen/endpoints"] == [config.DEFAULT_HUB] and router["connect/endpoints"] == []
+
+
+def test_flags_override():
+    s = conf_for(["--mode", "client", "--connect", "tcp/[::1]:7000", "--connect", "udp/127.0.0.1:7001",
+                  "--lease-ms", "500", "--robot", "r2"])
+    assert s["mode"] == "client"
+    assert s["connect/endpoints"] == ["tcp/[::1]:7000", "udp/127.0.0.1:7001"]
+    assert s["transport/link/tx/lease"] == 500
+    s = conf_for(["--listen", "tcp/127.0.0.1:7100", "--listen", "tcp/[::1]:7100"])
+    assert s["listen/endpoints"] == ["tcp/127.0.0.1:7100", "tcp/[::1]:7100"]
+
+
+def test_multicast_only_when_asked():
+    assert conf_for(["--multicast-scouting"])["scouting/multicast/enabled"] is True
+
+
+def test_file_then_flags(tmp_path):
+    f = tmp_path / "z.json5"
+    f.write_text("""{
+      // comments and trailing commas: JSON5
+      mode: 'peer',
+      listen: { endpoints: ['tcp/127.0.0.1:7300'], },
+      transport: { link: { tx: { lease: 3000 } } },
+    }""")
+    s = conf_for(["--config", str(f)])
+    assert s["listen/endpoints"] == ["tcp/127.0.0.1:7300"]
+    assert s["connect/endpoints"] == [config.DEFAULT_HUB]
+    assert s["transport/link/tx/lease"] == 3000  # the file's explicit lease wins
+    assert s["scouting/multicast/enabled"] is False  # unset in file -> our default
+    s = conf_for(["--config", str(f), "--listen", "tcp/127.0.0.1:7301", "--mode", "client"])
+    assert s["listen/endpoints"] == ["tcp/127.0.0.1:7301"] and s["mode"] == "client"
+
+
+def test_file_may_enable_multicast_explicitly(tmp_path):
+    f = tmp_path / "m.json5"
+    f.write_text("{scouting: {multicast: {enabled: true}}}")
+    assert conf_for(["--config", str(f)])["scouting/multicast/enabled"] is True
+    f.write_text("{scouting: {multicast: {enabled: false}}}")
+    assert conf_for(["--config", str(f), "--multicast-scouting"])["scouting/multicast/enabled"] is True
+
+
+@pytest.mark.parametrize("name,text,needle", [
+    ("syntax.json5", "{mode: 'peer' listen: }", "expected"),
+    ("type.json5", "{mode: 5}", "invalid type"),
+    ("unknown.json5", "{moode: 'peer'}", "unknown field `moode`"),
+    ("endpoint.json5", "{listen: {endpoints: ['nonsense']}}", "Endpoints must be of the form"),
+    ("lease.json5", "{transport: {link: {tx: {lease: 'soon'}}}}", "error parsing number"),
+    ("wrongext.txt", "{mode: 'peer'}", "Unsupported file type"),
+])
+def test_bad_file_raises_config_error_naming_file_and_reason(tmp_path, name, text, needle):
+    f = tmp_path / name
+    f.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        conf_for(["--config", str(f)])
+    assert err.value.path == str(f)
+    assert str(f) in str(err.value) and needle in str(err.value)
+    assert ".rs:" not in str(err.value)  # no Rust source locations in user-facing text
+
+
+def test_missing_and_directory_config(tmp_path):
+    with pytest.raises(ConfigError, match="no such file"):
+        conf_for(["--config", str(tmp_path / "absent.json5")])
+    with pytest.raises(ConfigError, match="not a regular file"):
+        conf_for(["--config", str(tmp_path)])
+
+
+def test_bad_flag_values():
+    with pytest.raises(ConfigError, match="Endpoints must be"):
+        conf_for(["--connect", "127.0.0.1:7447"])
+    parser = add_config_arguments(argparse.ArgumentParser())
+    for argv in (["--robot", "Bad/Name"], ["--mode", "hub"], ["--lease-ms", "0"]):
+        with pytest.raises(SystemExit):
+            parser.parse_args(argv)
+
+
+def test_free_tcp_endpoint():
+    ep = config.free_tcp_endpoint()
+    assert ep.startswith("tcp/127.0.0.1:") and int(ep.rsplit(":", 1)[1]) > 0
+    assert json.loads(json.dumps(ep)) == ep

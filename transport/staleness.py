@@ -1,0 +1,83 @@
+"""How old is an input, and is it too old to act on? Pure: ``now`` is always an argument.
+
+The lease only notices a dead link after up to a second; a frozen process or
+a partition that keeps the socket open is only seen by the age of its data.
+So every input is checked against a deadline, with hysteresis on recovery
+(PX4's Hysteresis pattern): going stale is immediate once the deadline
+passes, becoming fresh again needs ``recover_after`` seconds of continuous
+fresh data, so a flapping link does not flap the controller.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+
+@dataclass(frozen=True)
+class Staleness:
+    """Freshness of one input stream; update with :meth:`seen`, query with ``now``.
+
+    ``timeout``: data older than this is stale (s). ``recover_after``: after a
+    stale spell, data must keep arriving (gaps < timeout) this long before the
+    input counts as fresh again (s). Time may be wall, monotonic or sim time,
+    as long as one stream uses one clock.
+    """
+
+    timeout: float
+    recover_after: float = 0.0
+    last_seen: float | None = None
+    fresh_since: float | None = None  # start of the current unbroken run of data
+
+    def __post_init__(self):
+        if not (self.timeout > 0 and math.isfinite(self.timeout)):
+            raise ValueError(f"timeout must be positive and finite, got {self.timeout}")
+        if not (self.recover_after >= 0 and math.isfinite(self.recover_after)):
+            raise ValueError(f"recover_after must be >= 0, got {self.recover_after}")
+
+    def seen(self, now: float) -> "Staleness":
+        """The state after data arrived at ``now``."""
+        broken = self.last_seen is None or now - self.last_seen > self.timeout
+        return replace(self, last_seen=now, fresh_since=now if broken else self.fresh_since)
+
+    def age(self, now: float) -> float:
+        """Seconds since the last data (inf if none yet; never negative)."""
+        if self.last_seen is None:
+            return math.inf
+        return max(0.0, now - self.last_seen)
+
+    def is_stale(self, now: float) -> bool:
+        """True if no data, data older than ``timeout``, or still recovering."""
+        if self.age(now) > self.timeout:
+            return True
+        return now - self.fresh_since < self.recover_after
+
+    def is_fresh(self, now: float) -> bool:
+        return not self.is_stale(now)
+
+
+@dataclass(frozen=True)
+class SequenceGate:
+    """Accept a sender's messages only if ``seq`` increases (drops replays and reordering).
+
+    A sender that restarts begins again at seq 0; its old high-water mark is
+    forgotten after ``reset_after`` seconds of silence (or on :meth:`reset`,
+    e.g. when its liveliness token reappears), so a restarted module rejoins.
+    """
+
+    reset_after: float = 0.5
+    last_seq: int | None = None
+    last_time: float | None = None
+
+    def accepts(self, seq: int, now: float) -> bool:
+        if self.last_seq is None or self.last_time is None:
+            return True
+        if now - self.last_time > self.reset_after:
+            return True
+        return seq > self.last_seq
+
+    def accept(self, seq: int, now: float) -> "SequenceGate":
+        """The gate after accepting ``seq`` at ``now`` (call only if :meth:`accepts`)."""
+        return replace(self, last_seq=seq, last_time=now)
+
+    def reset(self) -> "SequenceGate":
+        return replace(self, last_seq=None, last_time=None)
