@@ -51,8 +51,13 @@ def test_flags_override():
     assert s["listen/endpoints"] == ["tcp/127.0.0.1:7100", "tcp/[::1]:7100"]
 
 
+ASK_FOR_SCOUTING = ["--multicast-scouting"]
+SCOUTING = config.MULTICAST_KEY
+
+
 def test_multicast_only_when_asked():
-    assert conf_for(["--multicast-scouting"])["scouting/multicast/enabled"] is True
+    enabled = conf_for(ASK_FOR_SCOUTING)[SCOUTING]
+    assert enabled is True
 
 
 def test_file_then_flags(tmp_path):
@@ -67,17 +72,19 @@ def test_file_then_flags(tmp_path):
     assert s["listen/endpoints"] == ["tcp/127.0.0.1:7300"]
     assert s["connect/endpoints"] == [config.DEFAULT_HUB]
     assert s["transport/link/tx/lease"] == 3000  # the file's explicit lease wins
-    assert s["scouting/multicast/enabled"] is False  # unset in file -> our default
+    assert s[config.MULTICAST_KEY] is False  # unset in file -> our default
     s = conf_for(["--config", str(f), "--listen", "tcp/127.0.0.1:7301", "--mode", "client"])
     assert s["listen/endpoints"] == ["tcp/127.0.0.1:7301"] and s["mode"] == "client"
 
 
 def test_file_may_enable_multicast_explicitly(tmp_path):
+    """Only checks the built config: no session is opened with scouting on."""
     f = tmp_path / "m.json5"
-    f.write_text("{scouting: {multicast: {enabled: true}}}")
-    assert conf_for(["--config", str(f)])["scouting/multicast/enabled"] is True
-    f.write_text("{scouting: {multicast: {enabled: false}}}")
-    assert conf_for(["--config", str(f), "--multicast-scouting"])["scouting/multicast/enabled"] is True
+    for in_file in (True, False):
+        f.write_text(json.dumps({"scouting": {"multicast": {"enabled": in_file}}}))
+        assert conf_for(["--config", str(f)])[SCOUTING] == in_file
+        enabled = conf_for(["--config", str(f)] + ASK_FOR_SCOUTING)[SCOUTING]
+        assert enabled is True
 
 
 @pytest.mark.parametrize("name,text,needle", [

@@ -41,6 +41,7 @@ DEFAULT_KEEP_ALIVE = 4  # Zenoh's own default: keep-alives at lease / 4
 #: Reconnect quickly when a process starts before the hub (Zenoh: 1 s .. 4 s).
 DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
 MODES = ("peer", "client", "router")
+MULTICAST_KEY = "scouting/multicast/enabled"
 _ZENOH_DEFAULT_LEASE_MS = 10000
 
 
@@ -100,8 +101,11 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
                    help=f"the hub endpoint peers meet at (default: {DEFAULT_HUB})")
     g.add_argument("--serve-hub", action="store_true",
                    help="be the hub: listen on the hub endpoint, connect to nobody")
-    g.add_argument("--multicast-scouting", action="store_true",
-                   help="enable multicast scouting (off by default; do not use on shared networks)")
+    g.add_argument(
+        "--multicast-scouting",
+        action="store_true",
+        help="enable multicast scouting (off by default; do not use on shared networks)",
+    )
     g.add_argument("--lease-ms", type=_positive_int, default=None,
                    help=f"link lease in ms (default: {DEFAULT_LEASE_MS})")
     return parser
@@ -188,10 +192,9 @@ def build_config(s: SessionSettings) -> zenoh.Config:
     if _get(conf, "connect/retry") is None:
         _set(conf, "connect/retry", DEFAULT_RETRY, path)
 
-    if s.multicast_scouting:
-        _set(conf, "scouting/multicast/enabled", True, path)
-    elif _get(conf, "scouting/multicast/enabled") is None:
-        _set(conf, "scouting/multicast/enabled", False, path)
+    # Off unless the flag asks for it or the file set it explicitly.
+    if s.multicast_scouting or _get(conf, MULTICAST_KEY) is None:
+        _set(conf, MULTICAST_KEY, s.multicast_scouting, path)
     if _get(conf, "scouting/gossip/enabled") is None:
         _set(conf, "scouting/gossip/enabled", True, path)
 
@@ -206,7 +209,7 @@ def build_config(s: SessionSettings) -> zenoh.Config:
 def summary(conf: zenoh.Config) -> dict:
     """The settings that matter, for a process's start-up log line."""
     return {k: _get(conf, k) for k in (
-        "mode", "listen/endpoints", "connect/endpoints", "scouting/multicast/enabled",
+        "mode", "listen/endpoints", "connect/endpoints", MULTICAST_KEY,
         "scouting/gossip/enabled", "transport/link/tx/lease", "transport/link/tx/keep_alive")}
 
 
