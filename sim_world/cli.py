@@ -1,0 +1,149 @@
+"""`snake trial`, `snake demo`, `snake bench world`: each a `main(argv) -> int`."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+from sim_world.pegs import PEG_KINDS, PegParams
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _overrides(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise argparse.ArgumentTypeError(f"not JSON: {err}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("must be a JSON object")
+    return value
+
+
+def _trial_parser(prog: str) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=prog, description="Run one trial of the peg-array experiment.")
+    parser.add_argument("--controller", required=True, help="controller name (head_planner.controller)")
+    parser.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
+    parser.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
+    parser.add_argument("--spacing", type=_positive, default=None,
+                        help="peg spacing, m (lattice spacing, or irregular mean spacing)")
+    parser.add_argument("--duration", type=_positive, default=120.0, help="time limit, s of simulated time")
+    parser.add_argument("--overrides", type=_overrides, default=None, help="controller parameters, JSON object")
+    parser.add_argument("--json", type=Path, default=None, help="write the result here")
+    parser.add_argument("--plot", type=Path, default=None, help="write a top-view PNG here")
+    return parser
+
+
+def _config(args):
+    from sim_world.trial import TrialConfig
+
+    pegs = PegParams(kind=args.pegs)
+    if args.spacing is not None:
+        pegs = dataclasses.replace(pegs, spacing=args.spacing)
+    return TrialConfig(controller=args.controller, seed=args.seed, pegs=pegs, duration=args.duration,
+                       overrides=args.overrides)
+
+
+def _summary(result) -> str:
+    return (f"{result.controller} seed {result.seed}: {result.cycles_per_meter:.3f} cycles/m over "
+            f"{result.distance_m:.3f} m, {'escaped' if result.escaped else 'did not escape'} after "
+            f"{result.sim_time_s:.1f} s, {result.jams} jams, wall {result.wall_time_s:.1f} s "
+            f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.1f}x real time)")
+
+
+def _run(prog: str, args) -> tuple[int, object]:
+    from sim_world.trial import run_trial
+
+    try:
+        result = run_trial(_config(args))
+    except ValueError as err:  # unknown controller, bad overrides, impossible pegs
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2, None
+    return 0, result
+
+
+def _write_outputs(result, json_path: Path | None, plot_path: Path | None) -> None:
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(result.to_json(), indent=1))
+    if plot_path is not None:
+        from sim_world.plot import plot_trial
+
+        plot_path.parent.mkdir(parents=True, exist_ok=True)
+        plot_trial(result, plot_path)
+
+
+def trial_main(argv: list[str]) -> int:
+    """`snake trial --controller NAME --seed N [...]`."""
+    args = _trial_parser("snake trial").parse_args(argv)
+    code, result = _run("snake trial", args)
+    if code:
+        return code
+    _write_outputs(result, args.json, args.plot)
+    print(_summary(result))
+    return 0
+
+
+def demo_main(argv: list[str]) -> int:
+    """`snake demo`: one seeded irregular-peg trial of amp-wave-phase, summary and plot path."""
+    parser = argparse.ArgumentParser(prog="snake demo", description="One seeded trial among irregular pegs.")
+    parser.add_argument("--seed", type=int, default=10000)
+    parser.add_argument("--controller", default="amp-wave-phase")
+    parser.add_argument("--out", type=Path, default=Path("out"))
+    args = parser.parse_args(argv)
+    trial_args = _trial_parser("snake demo").parse_args(["--controller", args.controller, "--seed", str(args.seed)])
+    code, result = _run("snake demo", trial_args)
+    if code:
+        return code
+    plot = args.out / f"demo_{args.controller}_{args.seed}.png"
+    _write_outputs(result, args.out / f"demo_{args.controller}_{args.seed}.json", plot)
+    print(f"cycles per metre: {result.cycles_per_meter:.3f}")
+    print(f"escaped: {result.escaped}")
+    print(f"wall time: {result.wall_time_s:.1f} s for {result.sim_time_s:.1f} s simulated")
+    print(f"plot: {plot}")
+    return 0
+
+
+def bench_world_main(argv: list[str]) -> int:
+    """`snake bench world`: real-time factor of one trial, then where the time goes."""
+    from sim_world.trial import run_trial
+
+    parser = argparse.ArgumentParser(prog="snake bench world", description=bench_world_main.__doc__)
+    parser.add_argument("--controller", default="amp-wave-phase")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--duration", type=_positive, default=120.0)
+    parser.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
+    args = parser.parse_args(argv)
+    trial_args = _trial_parser("snake bench world").parse_args(
+        ["--controller", args.controller, "--seed", str(args.seed), "--duration", str(args.duration),
+         "--pegs", args.pegs])
+    config = dataclasses.replace(_config(trial_args), stop_on_escape=False)
+    try:
+        plain = run_trial(config)
+    except ValueError as err:
+        print(f"snake bench world: error: {err}", file=sys.stderr)
+        return 2
+    print(f"trial: {args.controller}, seed {args.seed}, {args.pegs} pegs ({len(plain.pegs_xy)}), "
+          f"{plain.sim_time_s:.1f} s simulated in {plain.wall_time_s:.2f} s wall: "
+          f"{plain.sim_time_s / plain.wall_time_s:.1f}x real time")
+    timers: dict[str, float] = {}
+    start = time.perf_counter()
+    timed_result = run_trial(config, timers=timers)
+    total = time.perf_counter() - start
+    n_steps = int(round(timed_result.sim_time_s / config.world.physics_dt))
+    print(f"where the time goes (instrumented rerun, {total:.2f} s wall, {n_steps} physics steps "
+          f"of {config.world.physics_dt * 1e3:.2f} ms, control at {1 / config.control_dt:.0f} Hz):")
+    rows = sorted(timers.items(), key=lambda kv: -kv[1])
+    rows.append(("Python: world loop, trial runner, metrics", total - sum(timers.values())))
+    for name, seconds in rows:
+        print(f"  {name:44s} {seconds:7.2f} s  {100 * seconds / total:5.1f} %  "
+              f"{1e6 * seconds / n_steps:6.1f} us/physics step")
+    return 0

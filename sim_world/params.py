@@ -1,0 +1,73 @@
+"""Parameters of the robot and of the world, as small frozen dataclasses (SI units, radians).
+
+Derived figures (segment lengths, masses, body length) are functions, not fields,
+so they never go stale when a field is overridden with `dataclasses.replace`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from head_planner.body import DEFAULT_MODULES, MODULE_LENGTH_M
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """The SEA snake: published module figures, plus our choice of spring stiffness."""
+
+    n_modules: int = DEFAULT_MODULES
+    module_length: float = MODULE_LENGTH_M  # joint to joint, m
+    diameter: float = 0.051  # m
+    module_mass: float = 0.205  # kg
+    joint_limit: float = 1.57  # rad, symmetric
+    peak_torque: float = 7.0  # N*m, motor stall torque = spring torque cap
+    max_speed: float = 2.2  # rad/s, motor output speed at no load
+    #: Not published for the real robot. 20 N*m/rad puts peak torque at 0.35 rad of
+    #: deflection (a rubber element), resolves 8 mN*m per 14-bit encoder count, and is
+    #: integrated explicitly at physics_dt = 1.25 ms with a 2x margin (README).
+    k_spring: float = 20.0  # N*m/rad
+    #: Encoders: absolute, per module, motor side and output side.
+    encoder_resolution: float = 2.0 * np.pi / 2**14  # rad per count; 0 = exact
+    encoder_noise: float = 0.0  # rad, standard deviation of Gaussian noise
+
+
+@dataclass(frozen=True)
+class WorldParams:
+    """Physics step, ground friction (the sleeve) and peg contact."""
+
+    physics_dt: float = 1.0 / 800.0  # s, 4 steps per 200 Hz control tick; README: stability
+    mu_ground: float = 0.25  # isotropic Coulomb, sleeve on the board
+    gravity: float = 9.81  # m/s^2, only sets the normal load of the friction model
+    #: Regularization of Coulomb friction: F = -mu N v / sqrt(|v|^2 + eps^2).
+    friction_eps: float = 0.005  # m/s
+    mu_peg: float = 0.02  # pegs are near-frictionless (PyBullet combines 1.0 * mu_peg)
+    solver_iterations: int = 10
+    #: natural frequency of the vertical spring that holds each piece in the board's plane
+    plane_hz: float = 20.0
+    #: pegs closer than this to a piece's centre are in the physics (reach within a refresh:
+    #: 0.03 m piece half-length + 0.046 m radii + 0.17 m of travel), checked every peg_refresh s
+    peg_activation_distance: float = 0.25  # m
+    peg_refresh: float = 0.05  # s
+
+
+def segment_lengths(robot: RobotParams) -> np.ndarray:
+    """Rigid pieces between joints: a half module at each end, full modules between."""
+    lengths = np.full(robot.n_modules + 1, robot.module_length)
+    lengths[[0, -1]] = 0.5 * robot.module_length
+    return lengths
+
+
+def segment_masses(robot: RobotParams) -> np.ndarray:
+    """Mass of each rigid piece: the module mass spread evenly along the body."""
+    return robot.module_mass * segment_lengths(robot) / robot.module_length
+
+
+def body_length(robot: RobotParams) -> float:
+    """Head tip to tail tip, m."""
+    return robot.n_modules * robot.module_length
+
+
+def is_yaw_joint(robot: RobotParams) -> np.ndarray:
+    """Module k's joint is yaw (lateral, active) for even k, pitch for odd k."""
+    return np.arange(robot.n_modules) % 2 == 0

@@ -1,0 +1,60 @@
+"""Series-elastic module physics as pure numpy functions (no PyBullet: modules may import this).
+
+Sign convention (one place for it):
+  * tau_spring = k * (motor - output) is the torque the spring (driven by the motor)
+    applies to the output side, the PyBullet joint. Positive turns the joint towards +.
+  * tau_ext = k * (output - motor) = -tau_spring is the torque the ENVIRONMENT applies
+    to the joint, the quantity the compliant controller wants: at rest the environment
+    balances the spring. A peg pushing the joint towards + makes output > motor, so
+    tau_ext > 0.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def spring_torque(motor: np.ndarray, output: np.ndarray, k_spring: float) -> np.ndarray:
+    """Torque the motor applies to the output through the spring, N*m."""
+    return k_spring * (np.asarray(motor, dtype=float) - np.asarray(output, dtype=float))
+
+
+def sea_external_torque(motor: np.ndarray, output: np.ndarray, k_spring: float) -> np.ndarray:
+    """What a module measures: the environment's torque on its joint, k (output - motor), N*m."""
+    return k_spring * (np.asarray(output, dtype=float) - np.asarray(motor, dtype=float))
+
+
+def motor_step(
+    motor: float,
+    command: float,
+    output: float,
+    dt: float,
+    k_spring: float,
+    max_speed: float,
+    peak_torque: float,
+) -> float:
+    """Advance one motor angle by dt: a position servo with a speed limit and a torque limit.
+
+    The motor slews towards its command at most `max_speed`; if that would load the
+    spring beyond `peak_torque` it stalls, and if the output side drags the spring
+    beyond it the motor is back-driven, so |k (motor - output)| <= peak_torque always.
+    Scalar on purpose: the world calls it 18 times per physics step, where plain floats
+    beat numpy's per-call overhead (use `np.vectorize` for arrays).
+    """
+    reach = max_speed * dt
+    move = command - motor
+    wanted = motor + (reach if move > reach else -reach if move < -reach else move)
+    slack = peak_torque / k_spring
+    high, low = output + slack, output - slack
+    return high if wanted > high else low if wanted < low else wanted
+
+
+def read_encoder(
+    angle: np.ndarray, resolution: float, noise: float, rng: np.random.Generator | None
+) -> np.ndarray:
+    """An absolute encoder: Gaussian noise (std `noise`) then quantization to `resolution`."""
+    value = np.asarray(angle, dtype=float)
+    if noise > 0.0:
+        value = value + rng.normal(0.0, noise, size=value.shape)
+    if resolution > 0.0:
+        value = np.round(value / resolution) * resolution
+    return value

@@ -1,0 +1,198 @@
+"""One trial of the paper's experiment, in one process: world + named controller.
+
+The controller is driven only through `ctrl.step(angles, torques, t, dt)` on the active
+(yaw) joints, the head/module composition the distributed system also runs. Per
+control tick: read encoders -> tau_ext per module -> ctrl.step -> motor commands
+(pitch modules hold 0) -> physics for one control period.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, asdict
+from typing import Any
+
+import numpy as np
+
+from head_planner.body import active_joint_arc_lengths, active_joint_indices
+from sim_world.metrics import (
+    MetricParams, arc_length, cycles_per_meter, jam_runs, nominal_cycles, smooth_path,
+)
+from sim_world.geometry import place_body
+from sim_world.params import RobotParams, WorldParams
+from sim_world.pegs import PegParams, make_field, outside_field
+from sim_world.sea import sea_external_torque
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """Everything that defines a trial; the same config gives the same numbers."""
+
+    controller: str = "amp-wave-phase"
+    seed: int = 0
+    pegs: PegParams = PegParams()
+    duration: float = 120.0  # s of simulated time
+    control_dt: float = 1.0 / 200.0  # s
+    robot: RobotParams = RobotParams()
+    world: WorldParams = WorldParams()
+    metrics: MetricParams = MetricParams()
+    overrides: dict | None = None  # controller parameter overrides
+    stop_on_escape: bool = True
+    position_jitter: float = 0.05  # m, radius of the random start offset from the field centre
+    trajectory_rate: float = 20.0  # Hz of the stored mean-marker trajectory
+    snapshot_period: float = 5.0  # s between stored body snapshots (for the plot)
+    record_controller: bool = False  # ask the controller to keep its trace
+    #: the body starts relaxed in the nominal wave (paper's ωs,0 = 3π, A0 = π/4) at the
+    #: initial phase, so pegs lie in its bends from the start; or "straight"
+    initial_shape: str = "serpenoid"
+    initial_amplitude: float = np.pi / 4
+    initial_omega_s: float = 3 * np.pi
+
+
+@dataclass(frozen=True)
+class InitialConditions:
+    center: tuple[float, float]  # m, mid-body start point (the field is centred at the origin)
+    heading: float  # rad, direction the head points
+    phase: float  # rad, initial phase handed to the controller
+
+
+@dataclass
+class TrialResult:
+    controller: str
+    seed: int
+    cycles_per_meter: float
+    distance_m: float
+    cycles: float
+    sim_time_s: float
+    wall_time_s: float
+    escaped: bool
+    jams: int
+    jammed_cycles: int
+    initial: InitialConditions
+    pegs_kind: str
+    pegs_xy: np.ndarray
+    peg_radius: float
+    field_radius: float
+    trajectory_t: np.ndarray  # s
+    trajectory_xy: np.ndarray  # (n, 2) m, the mean marker, sub-sampled
+    snapshots: list = field(default_factory=list)  # [(t, markers (n_modules, 2))]
+    controller_trace: dict | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON-able dict (lists, floats)."""
+        return {
+            "controller": self.controller, "seed": self.seed,
+            "cycles_per_meter": self.cycles_per_meter, "distance_m": self.distance_m,
+            "cycles": self.cycles, "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s,
+            "escaped": self.escaped, "jams": self.jams, "jammed_cycles": self.jammed_cycles,
+            "initial": asdict(self.initial),
+            "pegs": {"kind": self.pegs_kind, "radius": self.peg_radius,
+                     "field_radius": self.field_radius, "count": int(len(self.pegs_xy))},
+            "trajectory": {"t": self.trajectory_t.tolist(), "x": self.trajectory_xy[:, 0].tolist(),
+                           "y": self.trajectory_xy[:, 1].tolist()},
+        }
+
+
+def initial_conditions(seed: int, jitter: float) -> InitialConditions:
+    """Random start from the seed: position within `jitter` of the centre, any heading, any phase."""
+    rng = np.random.default_rng([seed, 0x51A])
+    r, a = jitter * np.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * np.pi)
+    return InitialConditions(center=(float(r * np.cos(a)), float(r * np.sin(a))),
+                             heading=float(rng.uniform(0.0, 2.0 * np.pi)),
+                             phase=float(rng.uniform(0.0, 2.0 * np.pi)))
+
+
+def initial_joint_angles(config: TrialConfig, init: InitialConditions) -> np.ndarray:
+    """Start pose: the nominal serpenoid at the initial phase, A0 sin(ωs0 s - φ0) on the yaw
+    joints (eq. 1 with Ωt(0) = φ0, the controllers' convention), or straight."""
+    robot = config.robot
+    joints = np.zeros(robot.n_modules)
+    if config.initial_shape == "serpenoid":
+        s = active_joint_arc_lengths(robot.n_modules)
+        joints[active_joint_indices(robot.n_modules)] = config.initial_amplitude * np.sin(
+            config.initial_omega_s * s - init.phase)
+    elif config.initial_shape != "straight":
+        raise ValueError(f"initial_shape must be 'serpenoid' or 'straight', not {config.initial_shape!r}")
+    return joints
+
+
+def build_world(config: TrialConfig, init: InitialConditions, timers: dict | None = None):
+    """The world of a trial: relaxed body at the initial conditions, pegs cleared around it."""
+    from sim_world.world import SnakeWorld  # PyBullet only here
+
+    robot = config.robot
+    pose, axis = place_body(robot, init.center, init.heading, initial_joint_angles(config, init))
+    pegs = make_field(config.pegs, config.seed, (0.0, 0.0), axis, 0.5 * robot.diameter)
+    return SnakeWorld(robot, config.world, pose, pegs, config.pegs.radius, seed=config.seed, timers=timers)
+
+
+def make_named_controller(config: TrialConfig, init: InitialConditions):
+    """The controller API of head_planner.controller (raises ValueError on an unknown name)."""
+    from head_planner.controller import make_controller
+
+    kwargs = {"record": True} if config.record_controller else {}
+    return make_controller(config.controller, joint_s=active_joint_arc_lengths(config.robot.n_modules),
+                           initial_phase=init.phase, overrides=config.overrides, **kwargs)
+
+
+def run_trial(config: TrialConfig, controller=None, timers: dict | None = None) -> TrialResult:
+    """Run one trial to its time limit or until the front half has left the pegs.
+
+    `controller` defaults to `make_controller(config.controller, ...)`; any object with
+    `omega_t` and `step(angles, torques, t, dt)` will do. `timers`, if given, collects
+    wall time per part (PyBullet calls, controller) for `snake bench world`.
+    """
+    wall0 = time.perf_counter()
+    init = initial_conditions(config.seed, config.position_jitter)
+    ctrl = controller if controller is not None else make_named_controller(config, init)
+    step_controller = ctrl.step
+    if timers is not None:
+        from sim_world.world import timed
+
+        step_controller = timed(ctrl.step, timers, "controller step")
+    robot, dt = config.robot, config.control_dt
+    active = active_joint_indices(robot.n_modules)
+    front = np.arange(robot.n_modules // 2)
+    n_ticks = int(round(config.duration / dt))
+    sample_every = max(1, int(round(1.0 / (config.trajectory_rate * dt))))
+    snapshot_every = max(1, int(round(config.snapshot_period / dt)))
+    command = np.zeros(robot.n_modules)
+    means, snapshots, escaped = [], [], False
+    with build_world(config, init, timers) as world:
+        pegs_xy = world.pegs_xy
+        markers = world.marker_positions()
+        means.append(markers.mean(axis=0))
+        snapshots.append((0.0, markers))
+        for tick in range(n_ticks):
+            enc = world.read_encoders()
+            tau_ext = sea_external_torque(enc.motor, enc.output, robot.k_spring)
+            setpoints = np.asarray(step_controller(enc.output[active], tau_ext[active], enc.t, dt), dtype=float)
+            command[active] = setpoints  # pitch modules hold 0: straight
+            world.write_motor_commands(command)
+            world.step(dt)
+            markers = world.marker_positions()
+            means.append(markers.mean(axis=0))
+            if (tick + 1) % snapshot_every == 0:
+                snapshots.append((world.t, markers))
+            if config.stop_on_escape and len(pegs_xy) and np.all(
+                    outside_field(markers[front], (0.0, 0.0), config.pegs)):
+                escaped = True
+                break
+        sim_time = world.t
+        snapshots.append((sim_time, markers))
+    path = np.array(means)
+    samples_per_cycle = int(round(2.0 * np.pi / ctrl.omega_t / dt))
+    smoothed = smooth_path(path, samples_per_cycle)
+    distance = arc_length(smoothed)
+    cycles = nominal_cycles(ctrl.omega_t, sim_time)
+    jams, jammed = jam_runs(smoothed, samples_per_cycle, config.metrics)
+    trace = ctrl.trace() if config.record_controller and hasattr(ctrl, "trace") else None
+    t = np.arange(len(path)) * dt
+    return TrialResult(
+        controller=config.controller, seed=config.seed,
+        cycles_per_meter=cycles_per_meter(cycles, distance), distance_m=distance, cycles=cycles,
+        sim_time_s=sim_time, wall_time_s=time.perf_counter() - wall0, escaped=escaped,
+        jams=jams, jammed_cycles=jammed, initial=init, pegs_kind=config.pegs.kind,
+        pegs_xy=pegs_xy, peg_radius=config.pegs.radius, field_radius=config.pegs.field_radius,
+        trajectory_t=t[::sample_every], trajectory_xy=path[::sample_every],
+        snapshots=snapshots, controller_trace=trace,
+    )

@@ -1,0 +1,252 @@
+"""The SEA snake in PyBullet, behind a hardware-like interface: read encoders, write motor
+commands, step. One `BulletClient(DIRECT)` per world, no globals.
+
+Per physics step, in this order (so a module that computes k (motor - output) from
+noise-free encoders at a control tick gets exactly the torque the physics then applies):
+  1. torque = k (motor - output) from the current state, applied to every joint;
+  2. ground friction (the sleeve) and the board's vertical support, applied to every
+     piece at its centre of mass;
+  3. stepSimulation;
+  4. read the joints and pieces, then advance each motor towards its command (speed and
+     torque limits, `sea.motor_step`) against the new output angle.
+Pegs within reach of the body are in the physics; the rest are added when the body
+comes near (checked every `peg_refresh` s): PyBullet updates every object's bounding box
+every step, so far pegs would cost time and change nothing.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from sim_world.geometry import Pose
+from sim_world.params import RobotParams, WorldParams, segment_masses
+from sim_world.sea import motor_step, read_encoder
+from sim_world.urdf import DEFAULT_URDF_PATH, robot_urdf, write_urdf
+
+PEG_HEIGHT = 0.4  # m; the body moves in z = 0, pegs are vertical capsules centred there
+
+
+@dataclass(frozen=True)
+class EncoderReading:
+    """One read of every module's two absolute encoders, at simulated time t (s)."""
+
+    t: float
+    motor: np.ndarray  # (n_modules,) rad
+    output: np.ndarray  # (n_modules,) rad
+
+
+def timed(function, timers: dict, key: str):
+    """`function`, accumulating its wall time into timers[key] (seconds)."""
+    clock = time.perf_counter
+
+    def wrapper(*args, **kwargs):
+        start = clock()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            timers[key] = timers.get(key, 0.0) + clock() - start
+
+    return wrapper
+
+
+def _urdf_path(robot: RobotParams) -> str:
+    """The shipped URDF for the default body, else a generated one in a temporary folder."""
+    if robot_urdf(robot) == robot_urdf(RobotParams()):  # spring and encoders are not in the URDF
+        return str(DEFAULT_URDF_PATH)
+    import tempfile
+
+    return str(write_urdf(f"{tempfile.mkdtemp(prefix='sea_snake_')}/sea_snake.urdf", robot))
+
+
+class SnakeWorld:
+    """The simulated robot and pegs. One instance per trial; use as a context manager."""
+
+    def __init__(self, robot: RobotParams, world: WorldParams, pose: Pose, pegs_xy: np.ndarray,
+                 peg_radius: float, seed: int = 0, timers: dict | None = None) -> None:
+        self.robot, self.params = robot, world
+        self._rng = np.random.default_rng([seed, 0xE7C])
+        self._client = c = BulletClient(pybullet.DIRECT)
+        c.setPhysicsEngineParameter(fixedTimeStep=world.physics_dt, numSubSteps=0,
+                                    numSolverIterations=world.solver_iterations,
+                                    deterministicOverlappingPairs=1)
+        c.setGravity(0, 0, 0)  # planar world: the sleeve's normal load is in the friction model
+        self.body = c.loadURDF(_urdf_path(robot), basePosition=[pose.x, pose.y, 0.0],
+                               baseOrientation=c.getQuaternionFromEuler([0, 0, pose.heading]),
+                               flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        n = robot.n_modules
+        self._joints, self._pieces = list(range(n)), list(range(-1, n))
+        for link in self._pieces:
+            c.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0, lateralFriction=1.0,
+                             spinningFriction=0.0, rollingFriction=0.0, restitution=0.0)
+        c.setJointMotorControlArray(self.body, self._joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n)
+        for k, angle in enumerate(np.asarray(pose.joints, dtype=float)):
+            c.resetJointState(self.body, k, float(angle), 0.0)
+        mass = segment_masses(robot)
+        self._mu_mg = (world.mu_ground * world.gravity * mass).tolist()
+        # The board: a critically damped vertical spring per piece keeps the body at z = 0
+        # (no ground body, no gravity: nothing else would stop a slow drift out of plane).
+        wz = 2.0 * math.pi * world.plane_hz
+        self._kz, self._cz = (mass * wz * wz).tolist(), (2.0 * mass * wz).tolist()
+        self.pegs_xy = np.asarray(pegs_xy, dtype=float).reshape(-1, 2)
+        self._peg_shape = (c.createCollisionShape(pybullet.GEOM_CAPSULE, radius=peg_radius, height=PEG_HEIGHT)
+                           if len(self.pegs_xy) else -1)
+        self._peg_radius = peg_radius
+        self.active_pegs: dict[int, int] = {}  # peg index -> PyBullet body id
+        self._cmd = [0.0] * n
+        self._steps = 0
+        self._next_refresh = 0.0
+        self._disturbance: dict[int, tuple[float, float, float]] = {}
+        self._bind(c._client, timers)
+        self._read_state()
+        self._motor = list(self._output)
+        self.last_applied_torque = [0.0] * n
+        self._refresh_pegs()
+
+    def _bind(self, cid: int, timers: dict | None) -> None:
+        """Bind the hot loop's PyBullet calls once (BulletClient makes a partial per access);
+        with `timers`, each is wrapped to time it (`snake bench world`)."""
+        self._cid = cid
+        calls = {
+            "_step": (pybullet.stepSimulation, "stepSimulation (contacts + solver)"),
+            "_push": (pybullet.applyExternalForce, "applyExternalForce"),
+            "_set_joints": (pybullet.setJointMotorControlArray, "setJointMotorControlArray"),
+            "_get_joints": (pybullet.getJointStates, "state reads"),
+            "_get_links": (pybullet.getLinkStates, "state reads"),
+            "_get_base_vel": (pybullet.getBaseVelocity, "state reads"),
+            "_get_base_pos": (pybullet.getBasePositionAndOrientation, "state reads"),
+        }
+        for name, (function, group) in calls.items():
+            setattr(self, name, function if timers is None else timed(function, timers, group))
+
+    # ---- pegs -----------------------------------------------------------------------
+    def _refresh_pegs(self) -> None:
+        """Put pegs within `peg_activation_distance` of a piece into the physics, drop the rest."""
+        self._next_refresh = self.t + self.params.peg_refresh
+        if len(self.pegs_xy) == 0:
+            return
+        pieces = np.array(self._com)[:, :2]
+        d2 = np.min(np.sum((self.pegs_xy[:, None, :] - pieces[None, :, :]) ** 2, axis=2), axis=1)
+        near = set(np.flatnonzero(d2 < self.params.peg_activation_distance ** 2).tolist())
+        c = self._client
+        for index in sorted(set(self.active_pegs) - near):
+            c.removeBody(self.active_pegs.pop(index))
+        for index in sorted(near - set(self.active_pegs)):
+            x, y = self.pegs_xy[index]
+            peg = c.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=self._peg_shape,
+                                    basePosition=[float(x), float(y), 0.0], useMaximalCoordinates=True)
+            c.changeDynamics(peg, -1, lateralFriction=self.params.mu_peg, restitution=0.0,
+                             spinningFriction=0.0, rollingFriction=0.0)
+            self.active_pegs[index] = peg
+
+    # ---- state ----------------------------------------------------------------------
+    def _read_state(self) -> None:
+        """Cache joint angles, piece positions and velocities after a physics step (lists: hot loop)."""
+        body, cid = self.body, self._cid
+        self._output = [j[0] for j in self._get_joints(body, self._joints, cid)]
+        self._links = links = self._get_links(body, self._joints, 1, 0, cid)
+        self._com = [self._get_base_pos(body, cid)[0]] + [link[0] for link in links]
+        self._vel = [self._get_base_vel(body, cid)[0]] + [link[6] for link in links]
+
+    @property
+    def t(self) -> float:
+        """Simulated time, s."""
+        return self._steps * self.params.physics_dt
+
+    @property
+    def motor(self) -> np.ndarray:
+        """True motor angles (rad), ground truth."""
+        return np.array(self._motor)
+
+    @property
+    def output(self) -> np.ndarray:
+        """True output (joint) angles (rad), ground truth."""
+        return np.array(self._output)
+
+    # ---- the hardware-like interface -----------------------------------------------
+    def read_encoders(self) -> EncoderReading:
+        """Both encoders of every module (noise and quantization from RobotParams)."""
+        r = self.robot
+        return EncoderReading(
+            t=self.t,
+            motor=read_encoder(self._motor, r.encoder_resolution, r.encoder_noise, self._rng),
+            output=read_encoder(self._output, r.encoder_resolution, r.encoder_noise, self._rng),
+        )
+
+    def write_motor_commands(self, command: np.ndarray) -> None:
+        """Per-module motor position commands (rad), clamped to the joint range; held until rewritten."""
+        command = np.asarray(command, dtype=float)
+        if command.shape != (self.robot.n_modules,) or not np.all(np.isfinite(command)):
+            raise ValueError(f"need {self.robot.n_modules} finite motor commands, got {command!r}")
+        self._cmd = np.clip(command, -self.robot.joint_limit, self.robot.joint_limit).tolist()
+
+    def step(self, duration: float) -> None:
+        """Advance simulated time by `duration`, a whole number of physics steps."""
+        n_steps = int(round(duration / self.params.physics_dt))
+        if n_steps < 1 or abs(n_steps * self.params.physics_dt - duration) > 1e-9:
+            raise ValueError(f"duration {duration} is not a multiple of the physics step {self.params.physics_dt}")
+        if self.t >= self._next_refresh - 1e-12:
+            self._refresh_pegs()
+        for _ in range(n_steps):
+            self.substep()
+
+    def substep(self) -> None:
+        """One physics step (see the module docstring for the order)."""
+        r, w = self.robot, self.params
+        k, body, push, cid, frame = r.k_spring, self.body, self._push, self._cid, pybullet.WORLD_FRAME
+        torque = [k * (m - o) for m, o in zip(self._motor, self._output)]
+        self._set_joints(body, self._joints, pybullet.TORQUE_CONTROL, forces=torque, physicsClientId=cid)
+        self.last_applied_torque = torque
+        # sim_world.friction.coulomb_friction, inlined (tested equal): numpy's per-call
+        # overhead would double the cost of this loop.
+        eps2 = w.friction_eps * w.friction_eps
+        for link, mu_mg, kz, cz, v, pos in zip(self._pieces, self._mu_mg, self._kz, self._cz, self._vel, self._com):
+            scale = -mu_mg / math.sqrt(v[0] * v[0] + v[1] * v[1] + eps2)
+            push(body, link, (scale * v[0], scale * v[1], -kz * pos[2] - cz * v[2]), pos, frame, cid)
+        for link, force in self._disturbance.items():
+            push(body, link, force, self._com[link + 1], frame, cid)
+        self._step(cid)
+        self._steps += 1
+        self._read_state()
+        dt, vmax, tau = w.physics_dt, r.max_speed, r.peak_torque
+        self._motor = [motor_step(m, c, o, dt, k, vmax, tau) for m, c, o in zip(self._motor, self._cmd, self._output)]
+
+    # ---- ground truth for the trial runner (motion capture) and tests --------------
+    def marker_positions(self) -> np.ndarray:
+        """World (x, y) of the marker over each joint axis, shape (n_modules, 2)."""
+        return np.array([link[4][:2] for link in self._links])
+
+    def piece_positions(self) -> np.ndarray:
+        """World (x, y, z) of every rigid piece's centre of mass, head first, shape (n+1, 3)."""
+        return np.array(self._com)
+
+    def piece_velocities(self) -> np.ndarray:
+        """World linear velocity of every piece's centre of mass, shape (n+1, 3)."""
+        return np.array(self._vel)
+
+    def set_disturbance(self, link: int, force_xyz=None) -> None:
+        """Push piece `link` (-1 = head piece) at its centre of mass with a constant world
+        force from now on (None removes it): tests and disturbance studies."""
+        if force_xyz is None:
+            self._disturbance.pop(link, None)
+        else:
+            self._disturbance[link] = tuple(float(f) for f in force_xyz)
+
+    def contact_count(self) -> int:
+        """Contact points between the body and pegs right now."""
+        return len(self._client.getContactPoints(self.body))
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
+
+    def __enter__(self) -> "SnakeWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
