@@ -17,6 +17,8 @@ COMMANDS = {
 BENCHES = {
     "controller": "head_planner.bench:main",
     "world": "sim_world.cli:bench_world_main",
+    "fig6": "sim_world.bench_fig6:fig6_main",
+    "spacing": "sim_world.bench_fig6:spacing_main",
 }
 
 
