@@ -19,6 +19,7 @@ BENCHES = {
     "world": "sim_world.cli:bench_world_main",
     "fig6": "sim_world.bench_fig6:fig6_main",
     "spacing": "sim_world.bench_fig6:spacing_main",
+    "tune": "sim_world.tune:main",
 }
 
 

@@ -36,10 +36,10 @@ def plot_shape_record(record: dict, path: str) -> None:
         for key, nominal, label in (("omega_s", record["nominal_omega_s"], "ωs / ωs,0"),
                                     ("amplitude", record["nominal_amplitude"], "A / A0")):
             field = window_field(record, joint_s, key) / nominal
-            for p in {p["joint"] for p in pushes}:
+            for p in sorted({p["joint"] for p in pushes} or {len(joint_s) // 2}):
                 ax.plot(t, field[:, p], label=f"{label} at joint {p}")
     ax.axhline(1.0, color="k", lw=0.5)
-    ax.set(title="shape parameters at the pushed joints (Fig. 1)", xlabel="t (s)")
+    ax.set(title="shape parameters at the pushed (or middle) joint (Fig. 1)", xlabel="t (s)")
     ax.legend(loc="best", fontsize=8)
 
     ax = axes[0, 1]
