@@ -36,6 +36,9 @@ class RobotParams:
 class WorldParams:
     """Physics step, ground friction (the sleeve) and peg contact."""
 
+    #: "model": our planar regularized Coulomb friction (fast); "pybullet": gravity, a
+    #: ground plane and PyBullet's own contact friction (the reference, ~3x slower)
+    ground: str = "model"
     physics_dt: float = 1.0 / 800.0  # s, 4 steps per 200 Hz control tick; README: stability
     mu_ground: float = 0.25  # isotropic Coulomb, sleeve on the board
     gravity: float = 9.81  # m/s^2, only sets the normal load of the friction model

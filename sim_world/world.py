@@ -74,7 +74,16 @@ class SnakeWorld:
         c.setPhysicsEngineParameter(fixedTimeStep=world.physics_dt, numSubSteps=0,
                                     numSolverIterations=world.solver_iterations,
                                     deterministicOverlappingPairs=1)
-        c.setGravity(0, 0, 0)  # planar world: the sleeve's normal load is in the friction model
+        self._model_ground = world.ground == "model"
+        if world.ground not in ("model", "pybullet"):
+            raise ValueError(f"ground must be 'model' or 'pybullet', not {world.ground!r}")
+        # planar world: the sleeve's normal load is in the friction model; "pybullet" is the
+        # reference it was checked against (gravity, a plane, PyBullet's contact friction)
+        c.setGravity(0, 0, 0 if self._model_ground else -world.gravity)
+        if not self._model_ground:
+            plane = c.createMultiBody(0.0, c.createCollisionShape(pybullet.GEOM_PLANE),
+                                      basePosition=[0, 0, -0.5 * robot.diameter])
+            c.changeDynamics(plane, -1, lateralFriction=world.mu_ground, restitution=0.0)
         self.body = c.loadURDF(_urdf_path(robot), basePosition=[pose.x, pose.y, 0.0],
                                baseOrientation=c.getQuaternionFromEuler([0, 0, pose.heading]),
                                flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
@@ -205,6 +214,8 @@ class SnakeWorld:
         # overhead would double the cost of this loop.
         eps2 = w.friction_eps * w.friction_eps
         for link, mu_mg, kz, cz, v, pos in zip(self._pieces, self._mu_mg, self._kz, self._cz, self._vel, self._com):
+            if not self._model_ground:
+                break
             scale = -mu_mg / math.sqrt(v[0] * v[0] + v[1] * v[1] + eps2)
             push(body, link, (scale * v[0], scale * v[1], -kz * pos[2] - cz * v[2]), pos, frame, cid)
         for link, force in self._disturbance.items():
