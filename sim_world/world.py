@@ -101,6 +101,7 @@ class SnakeWorld:
         # (no ground body, no gravity: nothing else would stop a slow drift out of plane).
         wz = 2.0 * math.pi * world.plane_hz
         self._kz, self._cz = (mass * wz * wz).tolist(), (2.0 * mass * wz).tolist()
+        self._piece_consts = list(zip(self._pieces, self._mu_mg, self._kz, self._cz))
         self.pegs_xy = np.asarray(pegs_xy, dtype=float).reshape(-1, 2)
         self._peg_shape = (c.createCollisionShape(pybullet.GEOM_CAPSULE, radius=peg_radius, height=PEG_HEIGHT)
                            if len(self.pegs_xy) else -1)
@@ -212,12 +213,11 @@ class SnakeWorld:
         self.last_applied_torque = torque
         # sim_world.friction.coulomb_friction, inlined (tested equal): numpy's per-call
         # overhead would double the cost of this loop.
-        eps2 = w.friction_eps * w.friction_eps
-        for link, mu_mg, kz, cz, v, pos in zip(self._pieces, self._mu_mg, self._kz, self._cz, self._vel, self._com):
-            if not self._model_ground:
-                break
-            scale = -mu_mg / math.sqrt(v[0] * v[0] + v[1] * v[1] + eps2)
-            push(body, link, (scale * v[0], scale * v[1], -kz * pos[2] - cz * v[2]), pos, frame, cid)
+        if self._model_ground:
+            eps2, sqrt = w.friction_eps * w.friction_eps, math.sqrt
+            for (link, mu_mg, kz, cz), (vx, vy, vz), pos in zip(self._piece_consts, self._vel, self._com):
+                scale = -mu_mg / sqrt(vx * vx + vy * vy + eps2)
+                push(body, link, (scale * vx, scale * vy, -kz * pos[2] - cz * vz), pos, frame, cid)
         for link, force in self._disturbance.items():
             push(body, link, force, self._com[link + 1], frame, cid)
         self._step(cid)

@@ -156,3 +156,24 @@ def test_body_stays_in_the_plane_among_pegs():
             w.write_motor_commands(_serpenoid(w.t))
             w.step(0.005)
         assert np.max(np.abs(w.piece_positions()[:, 2])) < 1e-3
+
+
+def test_the_sleeve_is_coulomb_friction_and_stops_a_slide_at_v2_over_2_mu_g():
+    from sim_world.friction import coulomb_friction
+    from sim_world.params import segment_masses
+
+    world = WorldParams()
+    with _world() as w:
+        v0 = np.array([0.3, 0.4])  # 0.5 m/s, the whole straight body translating
+        w._client.resetBaseVelocity(w.body, [v0[0], v0[1], 0.0], [0, 0, 0])
+        w._read_state()
+        w.substep()
+        mass = segment_masses(EXACT)
+        force = coulomb_friction(np.tile(v0, (19, 1)), mass, world.mu_ground, world.gravity, world.friction_eps)
+        expected = v0 + force.sum(axis=0) / mass.sum() * world.physics_dt
+        np.testing.assert_allclose(w.piece_velocities()[:, :2], np.tile(expected, (19, 1)), rtol=0, atol=1e-9)
+        start = w.piece_positions()[0, :2].copy()
+        w.step(1.0)
+        slid = np.linalg.norm(w.piece_positions()[0, :2] - start)
+        assert slid == pytest.approx(0.25 / (2 * world.mu_ground * world.gravity), rel=0.02)
+        assert np.max(np.abs(w.piece_velocities())) < 0.01
