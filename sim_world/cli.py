@@ -146,4 +146,7 @@ def bench_world_main(argv: list[str]) -> int:
     for name, seconds in rows:
         print(f"  {name:44s} {seconds:7.2f} s  {100 * seconds / total:5.1f} %  "
               f"{1e6 * seconds / n_steps:6.1f} us/physics step")
+    world_only = total - timers.get("controller step", 0.0)
+    print(f"world alone (all but the controller step): {timed_result.sim_time_s / world_only:.1f}x real time "
+          f"(instrumented: timers add ~0.3 us per PyBullet call)")
     return 0
