@@ -5,7 +5,7 @@ import numpy as np
 
 from head_planner.admittance import Admittance, admittance_step
 from head_planner.params import ShapeParams
-from head_planner.shape import shape_force, shape_jacobian
+from head_planner.shape_force import shape_forces
 from head_planner.shape_state import ShapeState, with_phase
 
 
@@ -33,7 +33,7 @@ def head_step(
     if compliant:
         tau = np.asarray(joint_torque, dtype=float)
         tau = np.where(np.isfinite(tau), tau, 0.0)
-        force = shape_force(shape_jacobian(state, joint_s, with_omega_s="omega_s" in compliant), tau)
+        force = shape_forces(state, joint_s, tau, with_omega_s="omega_s" in compliant)
     if "amplitude" in compliant:
         changes["amplitude"], changes["amplitude_rate"] = _comply(
             state.amplitude, state.amplitude_rate, wave.amplitude, force.amplitude,

@@ -10,6 +10,10 @@ from head_planner.params import ShapeParams, window_padding
 from head_planner.windows import fixed_edges, head_window, maintain_windows, travelling_edges
 
 
+#: Time differences below this are float rounding of the same tick, not elapsed time (s).
+CLOCK_RESOLUTION = 1e-9
+
+
 @dataclass(frozen=True)
 class ShapeState:
     """Everything needed to evaluate the shape at any s and to dead-reckon it forward.
@@ -97,7 +101,7 @@ def advance_state(state: ShapeState, params: ShapeParams, t: float) -> ShapeStat
     wave moves, exactly as the head would do unforced.
     """
     elapsed = t - state.t
-    if elapsed == 0.0:
+    if abs(elapsed) <= CLOCK_RESOLUTION:  # t_k + dt vs t_{k+1}: rounding, not lateness
         return state
     phase = state.temporal_phase + state.phase_rate * elapsed
     changes = {"t": t, "phase_deviation": state.phase_deviation + state.phase_deviation_rate * elapsed}

@@ -144,3 +144,19 @@ def test_unforced_state_is_the_serpenoid(basis, joint_s):
         state = initial_shape_state(params, joint_s, t)
         expected = nominal_serpenoid(joint_s, params.wave.amplitude, params.wave.omega_s, 1.1 + params.wave.omega_t * t)
         np.testing.assert_allclose(shape_function(state, joint_s), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("basis", sorted(BASES))
+def test_fused_shape_force_equals_jacobian_transpose(basis, joint_s):
+    from head_planner.shape import shape_force
+    from head_planner.shape_force import shape_forces
+    params = controller_params(BASES[basis])
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        state = random_state(params, joint_s, rng)
+        tau = rng.normal(0, 2, len(joint_s))
+        ref = shape_force(shape_jacobian(state, joint_s), tau)
+        fast = shape_forces(state, joint_s, tau)
+        for block in ("amplitude", "omega_s", "temporal_phase", "offset"):
+            np.testing.assert_allclose(getattr(fast, block), getattr(ref, block), rtol=1e-10, atol=1e-12,
+                                       err_msg=f"{basis} {block}")
