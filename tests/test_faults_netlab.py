@@ -1,0 +1,63 @@
+"""The test-host lab: namespaces, a private switch, and the network faults it injects."""
+import subprocess
+import sys
+import time
+
+import pytest
+
+from deploy.netlab import Netlab, available
+
+usable, why = available()
+pytestmark = pytest.mark.skipif(not usable, reason=why)
+
+RECEIVER = """
+import socket, sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind((sys.argv[1], 9999)); s.settimeout(1.5); n = 0
+print("ready", flush=True)
+try:
+    while True:
+        s.recv(64); n += 1
+except OSError:
+    pass
+print(n, flush=True)
+"""
+SENDER = """
+import socket, sys, time
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+for i in range(int(sys.argv[2])):
+    s.sendto(b"x", (sys.argv[1], 9999)); time.sleep(0.0003)
+"""
+
+
+def count_received(lab: Netlab, packets: int) -> int:
+    receiver = lab.hosts["b"].address
+    rx = subprocess.Popen(lab.exec_args("b", [sys.executable, "-c", RECEIVER, receiver]),
+                          stdout=subprocess.PIPE, text=True)
+    assert rx.stdout.readline().strip() == "ready"
+    subprocess.run(lab.exec_args("a", [sys.executable, "-c", SENDER, receiver, str(packets)]), check=True, timeout=30)
+    return int(rx.communicate(timeout=30)[0].strip())
+
+
+def namespaces() -> str:
+    return subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+
+
+def test_hosts_talk_lose_packets_and_partition_and_leave_nothing():
+    with Netlab("snkt") as lab:
+        lab.add_host("a")
+        lab.add_host("b")
+        assert count_received(lab, 300) == 300  # also resolves ARP before the loss
+        lab.loss("a", 30)
+        got = count_received(lab, 1000)
+        assert 600 <= got <= 800, got  # about 70 % pass
+        lab.loss("a", 0)
+        lab.link("a", up=False)
+        assert count_received(lab, 200) == 0
+        lab.link("a", up=True)
+        time.sleep(0.2)
+        assert count_received(lab, 200) > 150
+        actions = [r["action"] for r in lab.record]
+        assert actions[-4:] == ["loss", "loss", "link_down", "link_up"]
+        assert "snkt-" in namespaces()
+    assert "snkt-" not in namespaces()
