@@ -5,7 +5,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 SNAKE := $(VENV)/bin/snake
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test bench venv clean system-deps
 
 $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PY) -m venv $(VENV)
@@ -18,7 +18,15 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(SNAKE) demo
 
-test: $(STAMP)
+# The fault-injection tests need iproute2 and nftables (and root); install them when we can.
+system-deps:
+	@if ! command -v nft >/dev/null || ! command -v ip >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    (apt-get install -y -q iproute2 nftables || (apt-get update -q && apt-get install -y -q iproute2 nftables)) >/dev/null; \
+	  else echo "note: without root and apt-get, the network fault tests will be skipped"; fi; \
+	fi
+
+test: $(STAMP) system-deps
 	$(VENV)/bin/python -m pytest -q tests
 
 clean:
