@@ -12,7 +12,11 @@ import sys
 COMMANDS = {
     "shape": "head_planner.shape_bench:main",
     "trial": "sim_world.cli:trial_main",
-    "demo": "sim_world.cli:demo_main",
+    "demo": "deploy.demo:demo_main",
+    "module": "modules.process:main",
+    "head": "head_planner.process:main",
+    "world": "sim_world.process:main",
+    "launch": "deploy.launch:launch_main",
 }
 BENCHES = {
     "controller": "head_planner.bench:main",

@@ -129,7 +129,10 @@ class HeadProcess:
         self.robot, self.sender, self.epoch = args.robot, args.id, args.epoch
         self.counter = RejectionCounter()
         self.inbox = Inbox(session)
-        self.inbox.subscribe(keys.all_feedback(self.robot), FEEDBACK)
+        # Only the active joints' feedback (each received message costs ~0.2 ms of CPU here);
+        # pitch modules are known alive by their tokens. The clock only until the first tick.
+        for m in spec.active:
+            self.inbox.subscribe(keys.module_feedback(self.robot, m), FEEDBACK)
         self.inbox.subscribe(keys.world_clock(self.robot), CLOCK)
         self.feedback_decoder = Decoder(self.robot, ModuleFeedback, counter=self.counter)
         self.clock_decoder = Decoder(self.robot, ClockTick, counter=self.counter)
@@ -184,8 +187,9 @@ class HeadProcess:
             return
         self.next_status = now + STATUS_PERIOD
         live = set(self.watcher.alive_modules())
-        alive = tuple(sorted(i for i, (_, at) in self.last_feedback.items()
-                             if i in live and now - at <= fresh_within))
+        active = set(self.spec.active)
+        alive = tuple(sorted(i for i in live if i < self.spec.n_modules and (
+            i not in active or (i in self.last_feedback and now - self.last_feedback[i][1] <= fresh_within))))
         rejected = dict(self.counter.by_reason())
         if self.inbox.overflow:
             rejected["overflow"] = self.inbox.overflow
@@ -208,6 +212,7 @@ def run_lockstep(h: HeadProcess, stop: StopFlag) -> None:
         h.collect(0.1)
     if stop:
         return
+    h.inbox.unsubscribe(CLOCK)
     k = h.clock.tick
     now = time.monotonic()
     h.state = initial_state(spec, h.clock.t)

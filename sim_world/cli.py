@@ -39,6 +39,8 @@ def _trial_parser(prog: str) -> argparse.ArgumentParser:
     parser.add_argument("--overrides", type=_overrides, default=None, help="controller parameters, JSON object")
     parser.add_argument("--json", type=Path, default=None, help="write the result here")
     parser.add_argument("--plot", type=Path, default=None, help="write a top-view PNG here")
+    parser.add_argument("--mode", choices=("inprocess", "lockstep", "realtime"), default="inprocess",
+                        help="inprocess (default), or distributed through `snake launch`")
     return parser
 
 
@@ -84,6 +86,10 @@ def _write_outputs(result, json_path: Path | None, plot_path: Path | None) -> No
 def trial_main(argv: list[str]) -> int:
     """`snake trial --controller NAME --seed N [...]`."""
     args = _trial_parser("snake trial").parse_args(argv)
+    if args.mode != "inprocess":
+        from deploy.launch import trial_through_launch
+
+        return trial_through_launch(args)
     code, result = _run("snake trial", args)
     if code:
         return code

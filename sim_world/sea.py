@@ -12,15 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
+# What a module measures lives with the module (modules/ imports no sim_world); re-exported here.
+from modules.sea import sea_external_torque  # noqa: F401
+
 
 def spring_torque(motor: np.ndarray, output: np.ndarray, k_spring: float) -> np.ndarray:
     """Torque the motor applies to the output through the spring, N*m."""
     return k_spring * (np.asarray(motor, dtype=float) - np.asarray(output, dtype=float))
-
-
-def sea_external_torque(motor: np.ndarray, output: np.ndarray, k_spring: float) -> np.ndarray:
-    """What a module measures: the environment's torque on its joint, k (output - motor), N*m."""
-    return k_spring * (np.asarray(output, dtype=float) - np.asarray(motor, dtype=float))
 
 
 def motor_step(

@@ -14,13 +14,10 @@ from typing import Any
 import numpy as np
 
 from head_planner.body import active_joint_arc_lengths, active_joint_indices
-from sim_world.metrics import (
-    MetricParams, arc_length, cycles_per_meter, jam_runs, nominal_cycles, smooth_path,
-)
+from sim_world.metrics import MetricParams
 from sim_world.geometry import place_body
 from sim_world.params import RobotParams, WorldParams
-from sim_world.pegs import PegParams, make_field, outside_field
-from sim_world.sea import sea_external_torque
+from sim_world.pegs import PegParams, make_field
 
 
 @dataclass(frozen=True)
@@ -149,50 +146,10 @@ def run_trial(config: TrialConfig, controller=None, timers: dict | None = None) 
         from sim_world.world import timed
 
         step_controller = timed(ctrl.step, timers, "controller step")
-    robot, dt = config.robot, config.control_dt
-    active = active_joint_indices(robot.n_modules)
-    front = np.arange(robot.n_modules // 2)
-    n_ticks = int(round(config.duration / dt))
-    sample_every = max(1, int(round(1.0 / (config.trajectory_rate * dt))))
-    snapshot_every = max(1, int(round(config.snapshot_period / dt)))
-    command = np.zeros(robot.n_modules)
-    means, snapshots, escaped = [], [], False
-    with build_world(config, init, timers) as world:
-        pegs_xy = world.pegs_xy
-        markers = world.marker_positions()
-        means.append(markers.mean(axis=0))
-        snapshots.append((0.0, markers))
-        for tick in range(n_ticks):
-            enc = world.read_encoders()
-            tau_ext = sea_external_torque(enc.motor, enc.output, robot.k_spring)
-            setpoints = np.asarray(step_controller(enc.output[active], tau_ext[active], enc.t, dt), dtype=float)
-            command[active] = setpoints  # pitch modules hold 0: straight
-            world.write_motor_commands(command)
-            world.step(dt)
-            markers = world.marker_positions()
-            means.append(markers.mean(axis=0))
-            if (tick + 1) % snapshot_every == 0:
-                snapshots.append((world.t, markers))
-            if config.stop_on_escape and len(pegs_xy) and np.all(
-                    outside_field(markers[front], (0.0, 0.0), config.pegs)):
-                escaped = True
-                break
-        sim_time = world.t
-        snapshots.append((sim_time, markers))
-    path = np.array(means)
-    samples_per_cycle = int(round(2.0 * np.pi / ctrl.omega_t / dt))
-    smoothed = smooth_path(path, samples_per_cycle)
-    distance = arc_length(smoothed)
-    cycles = nominal_cycles(ctrl.omega_t, sim_time)
-    jams, jammed = jam_runs(smoothed, samples_per_cycle, config.metrics)
-    trace = ctrl.trace() if config.record_controller and hasattr(ctrl, "trace") else None
-    t = np.arange(len(path)) * dt
-    return TrialResult(
-        controller=config.controller, seed=config.seed,
-        cycles_per_meter=cycles_per_meter(cycles, distance), distance_m=distance, cycles=cycles,
-        sim_time_s=sim_time, wall_time_s=time.perf_counter() - wall0, escaped=escaped,
-        jams=jams, jammed_cycles=jammed, initial=init, pegs_kind=config.pegs.kind,
-        pegs_xy=pegs_xy, peg_radius=config.pegs.radius, field_radius=config.pegs.field_radius,
-        trajectory_t=t[::sample_every], trajectory_xy=path[::sample_every],
-        snapshots=snapshots, controller_trace=trace,
-    )
+    from sim_world.loop import in_process_source, run_loop  # the loop `snake world` runs too
+
+    source = in_process_source(step_controller, config.robot, config.control_dt)
+    result = run_loop(config, init, source, ctrl.omega_t, timers=timers, wall0=wall0)
+    if config.record_controller and hasattr(ctrl, "trace"):
+        result.controller_trace = ctrl.trace()
+    return result

@@ -86,10 +86,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def add_config_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add the session flags every process shares (zenoh-python's examples' shape)."""
+def add_config_arguments(parser: argparse.ArgumentParser, mode_flag: str = "--mode") -> argparse.ArgumentParser:
+    """Add the session flags every process shares (zenoh-python's examples' shape).
+
+    ``mode_flag`` renames the Zenoh mode flag (then parsed into ``zenoh_mode``)
+    for processes whose own ``--mode`` means lockstep/realtime (`snake module`,
+    `head`, `world`).
+    """
     g = parser.add_argument_group("zenoh session")
-    g.add_argument("--mode", choices=MODES, help="zenoh mode (default: peer)")
+    g.add_argument(mode_flag, dest="mode" if mode_flag == "--mode" else "zenoh_mode", choices=MODES,
+                   help="zenoh mode (default: peer)")
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help=f"endpoint to connect to, repeatable (default: the hub, {DEFAULT_HUB})")
     g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
@@ -113,7 +119,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
 
 def settings_from_args(args: argparse.Namespace) -> SessionSettings:
     return SessionSettings(
-        mode=args.mode, connect=tuple(args.connect), listen=tuple(args.listen),
+        mode=args.zenoh_mode if hasattr(args, "zenoh_mode") else args.mode, connect=tuple(args.connect), listen=tuple(args.listen),
         config_file=args.config, hub=args.hub, serve_hub=args.serve_hub,
         multicast_scouting=args.multicast_scouting, lease_ms=args.lease_ms, robot=args.robot,
     )

@@ -1,0 +1,59 @@
+"""`snake demo`: the distributed system in one command, a lockstep trial through 20 processes.
+
+amp-wave-phase on a seeded irregular peg array: one world, one head and 18
+module processes over Zenoh on loopback. Seed 3 escapes after about 13 s of
+simulated time (the in-process trial says so too), so the run stops on the
+escape, or at the 30 s sim-time limit; it takes well under 2 minutes here.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from deploy.graph import RunOptions
+from deploy.launch import launch
+
+DEMO_SEED = 3
+DEMO_LIMIT = 30.0  # s of simulated time
+
+
+def progress_bar(progress: dict, width: int = 30) -> str:
+    done = min(1.0, progress["t"] / progress["duration"])
+    bar = "#" * int(done * width) + "-" * (width - int(done * width))
+    return (f"\r[{bar}] {progress['t']:5.1f}/{progress['duration']:.0f} s sim, "
+            f"{progress['displacement_m']:.2f} m, {progress['modules_alive']} modules\x1b[K")
+
+
+def demo_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="snake demo", description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=DEMO_SEED)
+    ap.add_argument("--controller", default="amp-wave-phase")
+    ap.add_argument("--duration", type=float, default=DEMO_LIMIT, help="sim-time limit, s (stops on escape)")
+    ap.add_argument("--out", type=Path, default=Path("out"))
+    args = ap.parse_args(argv)
+    from sim_world.trial import TrialConfig, initial_conditions
+
+    phase = initial_conditions(args.seed, TrialConfig().position_jitter).phase
+    options = RunOptions(controller=args.controller, seed=args.seed, duration=args.duration, initial_phase=phase,
+                         robot="demo")
+    stem = args.out / f"demo_{args.controller}_{args.seed}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    print(f"snake demo: {args.controller}, seed {args.seed}, irregular pegs, lockstep, 18 module processes "
+          f"(stops on escape or at {args.duration:.0f} s sim)", file=sys.stderr)
+    wall0 = time.monotonic()
+    out = launch(options, json_path=stem.with_suffix(".json"), plot=stem.with_suffix(".png"),
+                 log_dir=args.out / "demo_logs", show_status=False,
+                 on_progress=lambda p: print(progress_bar(p), end="", file=sys.stderr, flush=True))
+    print(file=sys.stderr)
+    if out.result is None:
+        print(f"snake demo: the run failed (exit {out.code}); logs in {out.log_dir}", file=sys.stderr)
+        return out.code or 1
+    r = out.result
+    print(f"cycles per metre: {r['cycles_per_meter']:.3f}")
+    print(f"escaped: {r['escaped']} (after {r['sim_time_s']:.1f} s simulated)")
+    print(f"wall time: {time.monotonic() - wall0:.1f} s ({r['sim_time_s'] / r['wall_time_s']:.2f}x real time "
+          f"in the loop)")
+    print(f"plot: {stem.with_suffix('.png')}")
+    return 0

@@ -1,0 +1,404 @@
+"""`snake launch`: serve the hub, start the graph's processes, supervise them, stop them all.
+
+Every node runs in its own process group (its own session), so a Ctrl-C at
+the terminal reaches only the launcher, which then stops the nodes in order:
+SIGTERM to each group, a bounded wait, SIGKILL for any left. A node that dies
+is restarted if its policy says so; the run ends when the world ends. The
+world's stdout carries its progress (JSON lines); module feedback and
+HeadStatus, read over Zenoh, give the rest of the status line.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from deploy.args import DEFAULT_CONTROLLER, TIME_MODES, json_object, positive
+from deploy.graph import Graph, Node, RunOptions, build_graph, to_json
+
+STOP_GRACE = 5.0  # s between SIGTERM and SIGKILL
+STATUS_PERIOD = 0.5  # s
+
+
+def resolve(command: tuple[str, ...]) -> list[str]:
+    """``snake ...`` as this interpreter runs it (the module computer runs the same ``snake`` command)."""
+    if command and command[0] == "snake":
+        return [sys.executable, "-m", "snake_cli", *command[1:]]
+    return list(command)
+
+
+@dataclass
+class Running:
+    node: Node
+    proc: subprocess.Popen
+    log_path: Path
+    restarts: int = 0
+    lines: "queue.SimpleQueue | None" = None
+
+
+def _reader(stream, out: queue.SimpleQueue) -> None:
+    for line in stream:
+        out.put(line)
+    out.put(None)
+
+
+@dataclass
+class Supervisor:
+    """Starts nodes, restarts them by policy, stops every process group it started."""
+
+    hub: str
+    log_dir: Path
+    extra: dict = field(default_factory=dict)  # node name -> extra argv
+    running: dict = field(default_factory=dict)  # name -> Running
+    events: list = field(default_factory=list)  # (time, name, what) for the record
+
+    def start(self, node: Node, restarts: int = 0) -> Running:
+        argv = resolve(node.command) + ["--hub", self.hub] + self.extra.get(node.name, [])
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **node.env)
+        log_path = self.log_dir / f"{node.name}.log"
+        with open(log_path, "a") as log:
+            proc = subprocess.Popen(argv, stdout=subprocess.PIPE if node.role == "world" else subprocess.DEVNULL,
+                                    stderr=log, stdin=subprocess.DEVNULL, env=env, start_new_session=True,
+                                    text=True)
+        run = Running(node, proc, log_path, restarts)
+        if node.role == "world":
+            run.lines = queue.SimpleQueue()
+            threading.Thread(target=_reader, args=(proc.stdout, run.lines), daemon=True).start()
+        self.running[node.name] = run
+        self.events.append((time.monotonic(), node.name, f"started pid {proc.pid}"))
+        return run
+
+    def check(self) -> list[Running]:
+        """Nodes that exited since the last check (restarted where the policy says so)."""
+        ended = []
+        for name, run in list(self.running.items()):
+            code = run.proc.poll()
+            if code is None or run.node.role == "world":
+                continue
+            self.events.append((time.monotonic(), name, f"exited {code}"))
+            del self.running[name]
+            ended.append(run)
+            if code != 0 and run.node.restart == "on-failure" and run.restarts < run.node.max_restarts:
+                self.start(run.node, run.restarts + 1)
+        return ended
+
+    def stop_all(self, grace: float = STOP_GRACE) -> None:
+        """SIGTERM every group, wait up to ``grace``, SIGKILL what is left; reap everything."""
+        runs = list(self.running.values())
+        for run in runs:
+            _signal_group(run.proc, signal.SIGTERM)
+        deadline = time.monotonic() + grace
+        for run in runs:
+            try:
+                run.proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        for run in runs:  # the group too: a node's own children must not outlive it
+            _signal_group(run.proc, signal.SIGKILL)
+            try:
+                run.proc.wait(2.0)
+            except subprocess.TimeoutExpired:
+                pass
+        self.running.clear()
+
+    def pids(self) -> list[int]:
+        return [r.proc.pid for r in self.running.values()]
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+class StatusView:
+    """The launcher's own view over Zenoh: HeadStatus, and module feedback sampled in short bursts.
+
+    Every received message costs this machine ~0.2 ms of CPU; all feedback at the
+    control rate would make the launcher the costliest process of the run. So
+    feedback is subscribed for ``SAMPLE_FOR`` s every ``SAMPLE_EVERY`` s (loop rates
+    and statuses move slowly); HeadStatus comes at 10 Hz anyway.
+    """
+
+    SAMPLE_EVERY, SAMPLE_FOR = 2.0, 0.25  # s
+
+    def __init__(self, session, robot: str, n_modules: int):
+        from transport import keys
+        from transport.messages import HeadStatus, ModuleFeedback
+        from transport.session import Decoded, Decoder, latest_value_subscriber
+
+        self.session, self.robot, self.n = session, robot, n_modules
+        self.feedback_key = keys.all_feedback(robot)
+        self.feedback_decoder = Decoder(robot, ModuleFeedback)
+        self.feedback = None
+        self.sample_until = 0.0
+        self.next_sample = 0.0
+        self.head = Decoded(latest_value_subscriber(session, keys.head_status(robot)), Decoder(robot, HeadStatus))
+        self.modules: dict[int, tuple] = {}  # index -> (feedback, arrival)
+        self.head_status = None
+
+    def poll(self, now: float) -> None:
+        from transport.session import Decoded, latest_per_key_subscriber
+
+        if self.feedback is None and now >= self.next_sample:
+            self.feedback = Decoded(latest_per_key_subscriber(self.session, self.feedback_key, capacity=512),
+                                    self.feedback_decoder)
+            self.sample_until, self.next_sample = now + self.SAMPLE_FOR, now + self.SAMPLE_EVERY
+        if self.feedback is not None:
+            for msg in self.feedback.take(now).values():
+                self.modules[msg.index] = (msg, now)
+            if now >= self.sample_until:
+                self.feedback.close()
+                self.feedback = None
+        head = self.head.latest(now)
+        if head is not None:
+            self.head_status = (head, now)
+
+    def summary(self, now: float) -> dict:
+        fresh = [fb for fb, at in self.modules.values() if now - at < 2.5 * self.SAMPLE_EVERY]
+        rates = sorted(fb.loop_rate_hz for fb in fresh)
+        statuses = {}
+        for fb in fresh:
+            statuses[fb.status] = statuses.get(fb.status, 0) + 1
+        head = self.head_status[0] if self.head_status and now - self.head_status[1] < 2.0 else None
+        return {"modules_fresh": len(fresh), "rate_min": rates[0] if rates else 0.0,
+                "rate_median": rates[len(rates) // 2] if rates else 0.0, "statuses": statuses,
+                "head": head}
+
+    def close(self) -> None:
+        if self.feedback is not None:
+            self.feedback.close()
+        self.head.close()
+
+
+def status_line(progress: dict | None, view: dict, n_modules: int) -> str:
+    parts = []
+    if progress:
+        parts.append(f"t {progress['t']:6.1f}/{progress['duration']:.0f} s")
+        parts.append(f"disp {progress['displacement_m']:.2f} m")
+        if progress.get("wait_ms_p50") is not None:
+            parts.append(f"tick wait p50 {progress['wait_ms_p50']:.1f} ms")
+        rt = progress["t"] / progress["wall"] if progress.get("wall") else 0.0
+        parts.append(f"{rt:.2f}x real time")
+    parts.append(f"modules {view['modules_fresh']}/{n_modules}")
+    parts.append(f"loop {view['rate_median']:.0f} Hz (min {view['rate_min']:.0f})")
+    head = view["head"]
+    if head is not None:
+        parts.append(f"head {'degraded' if head.degraded else 'ok'}, {head.n_windows} windows, "
+                     f"rejected {sum(head.rejected.values())}")
+    else:
+        parts.append("head -")
+    bad = {k: v for k, v in view["statuses"].items() if k != "ok"}
+    if bad:
+        parts.append(" ".join(f"{k}={v}" for k, v in bad.items()))
+    return " | ".join(parts)
+
+
+@dataclass
+class LaunchResult:
+    code: int
+    result: dict | None
+    json_path: Path
+    log_dir: Path
+    wall_s: float
+    events: list
+
+
+def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None = None, hub: str | None = None,
+           log_dir: Path | None = None, show_status: bool = True, on_progress=None,
+           graph: Graph | None = None, join: bool = False) -> LaunchResult:
+    """Run the graph to the world's end (or a stop signal); return the world's trial JSON.
+
+    Serves the hub at ``hub`` (a free loopback port if None), or with ``join``
+    connects to a hub someone else serves (two robots on one hub).
+    """
+    from transport.config import SessionSettings, build_config, free_tcp_endpoint
+    from transport.runtime import StopFlag
+    from transport.session import open_session
+
+    wall0 = time.monotonic()
+    graph = graph or build_graph(options)
+    hub = hub or free_tcp_endpoint()
+    log_dir = Path(log_dir or tempfile.mkdtemp(prefix=f"snake-{options.robot}-"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    json_path = Path(json_path) if json_path else log_dir / "result.json"
+    world_extra = ["--json", str(json_path)] + (["--plot", str(plot)] if plot else [])
+    stop = StopFlag().install()
+    if join and not hub:
+        raise ValueError("join needs the hub's endpoint")
+    conf = build_config(SessionSettings(robot=options.robot, hub=hub, serve_hub=not join))
+    sup = Supervisor(hub, log_dir, extra={"world": world_extra})
+    code, progress, seen = 1, None, []
+    tty = show_status and sys.stderr.isatty()
+    with open_session(conf) as session:
+        view = StatusView(session, options.robot, options.modules)
+        try:
+            for node in graph.nodes:
+                sup.start(node)
+            world = sup.running["world"]
+            next_status = time.monotonic()
+            while not stop:
+                while True:
+                    try:
+                        line = world.lines.get(timeout=0.05)
+                    except queue.Empty:
+                        break
+                    if line is None:
+                        break
+                    try:
+                        msg = json.loads(line)
+                    except json.JSONDecodeError:
+                        continue
+                    if "progress" in msg:
+                        progress = msg["progress"]
+                        if on_progress is not None:
+                            on_progress(progress)
+                for run in sup.check():
+                    print(f"\nsnake launch: {run.node.name} exited {run.proc.returncode} "
+                          f"(log {run.log_path})", file=sys.stderr)
+                now = time.monotonic()
+                view.poll(now)
+                if now >= next_status:
+                    next_status = now + STATUS_PERIOD
+                    seen.append(view.summary(now))
+                    if show_status:
+                        _show(status_line(progress, seen[-1], options.modules), tty)
+                if world.proc.poll() is not None:
+                    code = world.proc.returncode
+                    break
+            if stop:
+                code = 130
+        finally:
+            if tty:
+                print(file=sys.stderr)
+            sup.stop_all()
+            view.close()
+    result = json.loads(json_path.read_text()) if json_path.exists() and code == 0 else None
+    if result is not None:  # what the launcher saw, beside the trial's own keys
+        result["launch"] = launch_record(seen, sup.events, time.monotonic() - wall0)
+        json_path.write_text(json.dumps(result, indent=1))
+    if code not in (0, 130):
+        print(f"snake launch: world exited {code}; logs in {log_dir}", file=sys.stderr)
+        _tail(log_dir / "world.log")
+    return LaunchResult(code, result, json_path, log_dir, time.monotonic() - wall0, sup.events)
+
+
+def _show(text: str, tty: bool) -> None:
+    print(("\r" + text + "\x1b[K") if tty else text, end="" if tty else "\n", file=sys.stderr, flush=True)
+
+
+def launch_record(seen: list[dict], events: list, wall_s: float) -> dict:
+    """Loop rates (median over the run of each moment's median and minimum), statuses, head rejections."""
+    live = [v for v in seen if v["modules_fresh"]]
+    heads = [v["head"] for v in seen if v["head"] is not None]
+    medians = sorted(v["rate_median"] for v in live)
+    return {
+        "wall_s": wall_s,
+        "loop_rate_hz_median": medians[len(medians) // 2] if medians else 0.0,
+        "loop_rate_hz_min": min((v["rate_min"] for v in live), default=0.0),
+        "modules_fresh_max": max((v["modules_fresh"] for v in live), default=0),
+        "statuses_seen": sorted({k for v in live for k in v["statuses"]}),
+        "head_rejected": dict(heads[-1].rejected) if heads else {},
+        "head_degraded_seen": any(h.degraded for h in heads),
+        "events": [[round(t - events[0][0], 3), name, what] for t, name, what in events] if events else [],
+    }
+
+
+def _tail(path: Path, n: int = 15) -> None:
+    if path.exists():
+        for line in path.read_text().splitlines()[-n:]:
+            print(f"  {line}", file=sys.stderr)
+
+
+def options_from_args(args) -> RunOptions:
+    from sim_world.trial import initial_conditions, TrialConfig
+
+    init = initial_conditions(args.seed, TrialConfig().position_jitter)
+    return RunOptions(robot=args.robot, modules=args.modules, controller=args.controller, mode=args.mode,
+                      rate=args.rate, seed=args.seed, duration=args.duration, pegs=args.pegs, spacing=args.spacing,
+                      overrides=args.overrides, initial_phase=init.phase, input_timeout=args.input_timeout,
+                      stop_on_escape=not args.no_stop_on_escape)
+
+
+def add_launch_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    from sim_world.pegs import PEG_KINDS
+    from transport.config import _robot_arg
+
+    ap.add_argument("--modules", type=int, default=18)
+    ap.add_argument("--controller", default=DEFAULT_CONTROLLER)
+    ap.add_argument("--mode", choices=TIME_MODES, default="lockstep")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--robot", type=_robot_arg, default="sea")
+    ap.add_argument("--duration", type=positive, default=120.0, help="time limit, s of simulated time")
+    ap.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
+    ap.add_argument("--spacing", type=positive, default=None, help="peg spacing, m")
+    ap.add_argument("--overrides", type=json_object, default=None)
+    ap.add_argument("--rate", type=positive, default=200.0, help="control rate, Hz")
+    ap.add_argument("--input-timeout", type=positive, default=1.0, help="lockstep input timeout, s")
+    ap.add_argument("--no-stop-on-escape", action="store_true")
+    ap.add_argument("--json", type=Path, default=None, help="write the trial result here")
+    ap.add_argument("--plot", type=Path, default=None, help="write a top-view PNG here")
+    ap.add_argument("--hub", default=None, help="hub endpoint to serve (default: a free loopback port)")
+    ap.add_argument("--join", action="store_true", help="connect to the hub at --hub instead of serving it")
+    ap.add_argument("--log-dir", type=Path, default=None, help="one log file per node (default: a temp dir)")
+    return ap
+
+
+def launch_main(argv: list[str]) -> int:
+    """`snake launch ...`."""
+    ap = argparse.ArgumentParser(prog="snake launch", description="Run the robot's processes: world, head, modules.")
+    add_launch_arguments(ap)
+    ap.add_argument("--print-graph", action="store_true", help="print the process graph as JSON and exit")
+    args = ap.parse_args(argv)
+    try:
+        options = options_from_args(args)
+        graph = build_graph(options)
+    except ValueError as err:
+        print(f"snake launch: error: {err}", file=sys.stderr)
+        return 2
+    if args.print_graph:
+        print(to_json(graph))
+        return 0
+    if not 2 <= args.modules <= 256:
+        print(f"snake launch: error: --modules must be 2..256, got {args.modules}", file=sys.stderr)
+        return 2
+    if args.join and not args.hub:
+        print("snake launch: error: --join needs --hub ENDPOINT", file=sys.stderr)
+        return 2
+    out = launch(options, args.json, args.plot, args.hub, args.log_dir, graph=graph, join=args.join)
+    if out.result is not None:
+        r = out.result
+        print(f"{r['controller']} seed {r['seed']} ({options.mode}, {options.modules} module processes): "
+              f"{r['cycles_per_meter']:.3f} cycles/m over {r['distance_m']:.3f} m, "
+              f"{'escaped' if r['escaped'] else 'did not escape'} after {r['sim_time_s']:.1f} s sim, "
+              f"wall {out.wall_s:.1f} s ({r['sim_time_s'] / max(r['wall_time_s'], 1e-9):.2f}x real time); "
+              f"logs {out.log_dir}")
+    return out.code
+
+
+
+def trial_through_launch(args) -> int:
+    """`snake trial --mode lockstep|realtime`: the same trial, distributed (sim_world.cli's flags)."""
+    from sim_world.trial import TrialConfig, initial_conditions
+
+    phase = initial_conditions(args.seed, TrialConfig().position_jitter).phase
+    options = RunOptions(controller=args.controller, mode=args.mode, seed=args.seed, duration=args.duration,
+                         pegs=args.pegs, spacing=args.spacing, overrides=args.overrides, initial_phase=phase)
+    out = launch(options, args.json, args.plot)
+    if out.result is None:
+        return out.code or 1
+    r = out.result
+    print(f"{r['controller']} seed {r['seed']} ({args.mode}): {r['cycles_per_meter']:.3f} cycles/m over "
+          f"{r['distance_m']:.3f} m, {'escaped' if r['escaped'] else 'did not escape'} after "
+          f"{r['sim_time_s']:.1f} s, {r['jams']} jams, wall {out.wall_s:.1f} s")
+    return 0

@@ -1,0 +1,166 @@
+"""A module's control update, pure: (spec, state, inputs) -> (state, outputs).
+
+No Zenoh, no clock: the process hands in the tick's encoder values, the
+shape state to obey and the input ages, and publishes what comes out. The
+setpoint is the controller core's module-side function (head_planner.module_side),
+so a module process computes exactly what the in-process controller computes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from head_planner import wire
+from head_planner.body import active_joint_arc_lengths, joint_arc_lengths
+from head_planner.controller import controller_params
+from head_planner.cpg import (
+    CentralFeedback, NeighborPhase, Oscillator, initial_oscillators, nominal_offset, uniform_spacing,
+)
+from head_planner.module_side import cpg_joint_update, joint_setpoint
+from head_planner.params import CPGParams, ShapeParams
+from modules.policy import HOLDING, OK, Deadlines, hold_angle, module_status
+from modules.sea import SeaParams, clamp_to_joint_range, sea_external_torque
+from transport import messages
+
+MAX_MODULES = messages.MAX_MODULES
+
+
+@dataclass(frozen=True)
+class ModuleSpec:
+    """Who this module is: its joint, its controller, its neighbours, its deadlines."""
+
+    index: int
+    n_modules: int
+    controller: str
+    params: ShapeParams | CPGParams | None  # None: a pitch module, which holds 0
+    s: float  # arc length of the joint
+    active_position: int | None  # position among the active joints, None for pitch
+    previous: int | None  # module index of the previous / next active joint (CPG neighbours)
+    following: int | None
+    dt: float
+    sea: SeaParams = SeaParams()
+    deadlines: Deadlines = Deadlines()
+
+    @property
+    def is_active(self) -> bool:
+        return self.params is not None
+
+    @property
+    def is_cpg(self) -> bool:
+        return isinstance(self.params, CPGParams)
+
+
+def make_spec(index: int, n_modules: int, controller: str, overrides: dict | None = None,
+              initial_phase: float = 0.0, rate: float = 200.0, sea: SeaParams = SeaParams(),
+              deadlines: Deadlines = Deadlines()) -> ModuleSpec:
+    """The spec of module ``index``; raises ValueError for an index, controller or override that cannot be."""
+    if not 2 <= n_modules <= MAX_MODULES:
+        raise ValueError(f"--modules must be 2..{MAX_MODULES}, got {n_modules}")
+    if not 0 <= index < n_modules:
+        raise ValueError(f"module index {index} does not exist on a robot of {n_modules} modules (0..{n_modules - 1})")
+    if not (rate > 0 and math.isfinite(rate)):
+        raise ValueError(f"--rate must be a positive number of Hz, got {rate}")
+    params = controller_params(controller, overrides, initial_phase)  # validates even for pitch modules
+    s = float(joint_arc_lengths(n_modules)[index])
+    if index % 2:
+        return ModuleSpec(index, n_modules, controller, None, s, None, None, None, 1.0 / rate, sea, deadlines)
+    position = index // 2
+    n_active = len(active_joint_arc_lengths(n_modules))
+    previous = index - 2 if position > 0 else None
+    following = index + 2 if position + 1 < n_active else None
+    return ModuleSpec(index, n_modules, controller, params, s, position, previous, following,
+                      1.0 / rate, sea, deadlines)
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """One tick's inputs. Times in s on the module's control clock (sim time in lockstep)."""
+
+    t: float  # time of this tick (CPG start, feedback)
+    shape_t: float  # controller time at which to evaluate the shape (the head's time base)
+    motor: float  # motor-side encoder, rad
+    output: float  # output-side encoder, rad
+    shape: messages.ShapeState | None  # the newest state of the highest epoch
+    shape_age: float  # s since that state (inf: none yet)
+    encoder_age: float  # s since the encoders were read
+    previous: NeighborPhase | None = None  # CPG neighbours' last messages (None: none / end of chain)
+    following: NeighborPhase | None = None
+
+
+@dataclass(frozen=True)
+class State:
+    status: str = "starting"
+    hold: float | None = None
+    last_command: float = 0.0
+    oscillator: Oscillator | None = None
+    core_shape: object = None  # the decoded core state of `shape_key`
+    shape_key: tuple | None = None  # (sender, epoch, seq) of the state converted
+
+
+@dataclass(frozen=True)
+class Outputs:
+    motor_angle: float  # command, rad, within the joint range
+    mode: str  # position | hold
+    setpoint: float  # the controller's setpoint (the hold angle when holding)
+    torque: float  # tau_ext, N*m
+    status: str
+    neighbor: NeighborPhase | None  # CPG: for the neighbours
+
+
+def initial_neighbor_messages(spec: ModuleSpec, t0: float) -> dict[int, NeighborPhase]:
+    """The neighbour messages of "tick -1" by module index, as the in-process controller starts them."""
+    oscillators = _initial_oscillators(spec, t0)
+    active = [2 * j for j in range(len(oscillators))]
+    return {m: NeighborPhase(o.phase, 0.0, o.offset) for m, o in zip(active, oscillators)}
+
+
+def _initial_oscillators(spec: ModuleSpec, t0: float) -> list[Oscillator]:
+    return initial_oscillators(spec.params, active_joint_arc_lengths(spec.n_modules), t0 - spec.dt)
+
+
+def eps0(spec: ModuleSpec) -> float:
+    return nominal_offset(spec.params, uniform_spacing(active_joint_arc_lengths(spec.n_modules)))
+
+
+def update(spec: ModuleSpec, state: State, inputs: Inputs) -> tuple[State, Outputs]:
+    """One tick: torque, status, setpoint (module-side function), clamp, command."""
+    torque = sea_external_torque(inputs.motor, inputs.output, spec.sea.k_spring)
+    status = module_status(inputs.shape_age, inputs.encoder_age, spec.deadlines, needs_shape=spec.is_active)
+    hold = hold_angle(status, state.status, state.hold, inputs.output, state.last_command)
+    neighbor = None
+    if status in HOLDING:
+        setpoint, mode = hold, "hold"
+    elif not spec.is_active:
+        setpoint, mode = 0.0, "position"  # pitch joints stay straight in planar gaits
+    elif spec.is_cpg:
+        state, setpoint, neighbor = _cpg(spec, state, inputs, torque)
+        mode = "position"
+    else:
+        state = _with_core_shape(state, inputs.shape)
+        setpoint, mode = joint_setpoint(state.core_shape, spec.params, spec.s, inputs.shape_t), "position"
+    command = clamp_to_joint_range(setpoint, spec.sea.joint_limit)
+    state = replace(state, status=status, hold=hold, last_command=command)
+    return state, Outputs(command, mode, float(setpoint), float(torque), status, neighbor)
+
+
+def _with_core_shape(state: State, msg: messages.ShapeState) -> State:
+    key = (msg.sender, msg.epoch, msg.seq, msg.tick)
+    if key == state.shape_key:
+        return state
+    return replace(state, core_shape=wire.shape_state(msg), shape_key=key)
+
+
+def _cpg(spec: ModuleSpec, state: State, inputs: Inputs, torque: float):
+    osc = state.oscillator
+    if osc is None:
+        osc = _initial_oscillators(spec, inputs.t)[spec.active_position]
+    e0 = eps0(spec)
+    msg = inputs.shape
+    central = wire.central_feedback(msg) if msg is not None and msg.basis == "cpg" else CentralFeedback(e0, 0.0, 0.0)
+    osc, setpoint, neighbor = cpg_joint_update(osc, spec.params, e0, central, torque, inputs.output,
+                                               inputs.previous, inputs.following, spec.dt)
+    return replace(state, oscillator=osc), setpoint, neighbor
+
+
+def is_ok(status: str) -> bool:
+    return status == OK

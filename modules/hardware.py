@@ -1,0 +1,91 @@
+"""The module's hardware interface: read the two encoders, write a motor command.
+
+``SimulatedHardware`` talks to the world process over Zenoh (world/encoders in,
+module/<i>/command out). A real module replaces only this class with a driver
+that reads its encoders and drives its motor with the same two calls; the
+loop and the control update do not change (ros2_control's read/update/write).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+from transport import keys
+from transport.inbox import Delivery, Inbox
+from transport.messages import EncoderReading, MotorCommand
+from transport.schema import INCONSISTENT, encode
+from transport.session import Decoder, declare_control_publisher
+
+ENCODERS = "encoders"
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One encoder read: motor and output angle (rad), the reading's time (s) and world tick."""
+
+    motor: float
+    output: float
+    t: float
+    tick: int
+    received: float  # local monotonic time of arrival
+
+
+class Hardware(Protocol):
+    def read(self) -> Reading | None:
+        """The newest reading not returned before, or None."""
+
+    def write(self, motor_angle: float, mode: str, t: float, tick: int) -> None:
+        """Command the motor (rad, already within the joint range)."""
+
+
+class SimulatedHardware:
+    """Encoders from the world's EncoderReading frames, commands as MotorCommand messages."""
+
+    def __init__(self, session, inbox: Inbox, robot: str, index: int, n_modules: int, decoder: Decoder):
+        self.robot, self.index, self.n_modules = robot, index, n_modules
+        self.decoder = decoder
+        self._newest: Reading | None = None
+        self._fresh = False
+        self._seq = 0
+        self._pub = declare_control_publisher(session, keys.module_command(robot, index))
+        inbox.subscribe(keys.world_encoders(robot), ENCODERS)
+
+    def accept(self, delivery: Delivery, now: float) -> bool:
+        """Take an encoder frame from the inbox; True if it was valid and newer."""
+        msg = self.decoder.decode(delivery.raw, now)
+        if msg is None:
+            return False
+        if msg.n_modules != self.n_modules:
+            self.decoder.counter.reject(delivery.raw.key, INCONSISTENT, now,
+                                        f"frame of {msg.n_modules} modules, robot has {self.n_modules}")
+            return False
+        if self._newest is not None and msg.tick < self._newest.tick:
+            return False  # an old frame (resent or reordered)
+        if self._newest is not None and msg.tick == self._newest.tick:
+            return False  # the world resent the frame of a tick already read
+        self._newest = Reading(msg.motor_angle[self.index], msg.output_angle[self.index], msg.t, msg.tick, now)
+        self._fresh = True
+        return True
+
+    def peek(self) -> Reading | None:
+        """The newest reading, returned or not."""
+        return self._newest
+
+    def read(self) -> Reading | None:
+        if not self._fresh:
+            return None
+        self._fresh = False
+        return self._newest
+
+    def write(self, motor_angle: float, mode: str, t: float, tick: int) -> None:
+        self._seq += 1
+        self._pub.put(encode(MotorCommand(robot=self.robot, index=self.index, stamp=time.monotonic(),
+                                          seq=self._seq, tick=tick, t=t, motor_angle=motor_angle, mode=mode)))
+
+    def close(self) -> None:
+        self._pub.undeclare()
+
+
+def encoder_decoder(robot: str, counter=None) -> Decoder:
+    return Decoder(robot, EncoderReading, **({"counter": counter} if counter is not None else {}))

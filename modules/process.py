@@ -1,0 +1,321 @@
+"""`snake module --index I ...`: one SEA module's process (read -> update -> write).
+
+Thin on purpose: parse flags, open the session, then a loop that reads the
+hardware and the head's broadcast, calls the pure update (modules.core) and
+writes the command and feedback. Two waiting policies around the same update:
+
+- lockstep: tick k runs when encoders of tick k, the head's ShapeState of
+  tick k and (CPG) the neighbours' NeighborPhase of tick k-1 are all here
+  (tick -1: the initial messages, computed locally), or after
+  ``--input-timeout`` without the missing ones (then the policy dead-reckons
+  or holds). While waiting, the last outputs are re-sent every ``--resend`` s,
+  so a message lost at start-up cannot stall the run.
+- realtime: a fixed-rate loop on the wall clock with the newest inputs.
+
+Imports no PyBullet and no plotting (tests check sys.modules).
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+import time
+from dataclasses import dataclass, field, replace
+
+from deploy.args import add_run_arguments
+from head_planner.cpg import NeighborPhase as CoreNeighbor
+from modules import core
+from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
+from transport import keys
+from transport.inbox import Delivery, Inbox
+from transport.liveliness import declare_alive
+from transport.messages import TORQUE_LIMIT, TWO_PI, ModuleFeedback, NeighborPhase, ShapeState
+from transport.rejections import RejectionCounter
+from transport.runtime import FixedRate, RateMeter, StopFlag, setup_logging
+from transport.schema import INCONSISTENT, encode
+from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
+    declare_control_publisher, open_session
+
+SHAPE, NEIGHBOR = "shape", "neighbor"
+_KEEP_TICKS = 8
+
+
+@dataclass
+class Received:
+    """The head's states (highest epoch only) and the neighbours' phases, by tick, with arrival times."""
+
+    epoch: int = -1
+    shapes: dict = field(default_factory=dict)  # tick -> (msg, arrival)
+    newest_shape: tuple | None = None  # (msg, arrival) newest of the epoch
+    neighbors: dict = field(default_factory=dict)  # module index -> {tick: (msg, arrival)}
+    newest_neighbor: dict = field(default_factory=dict)  # module index -> (msg, arrival)
+    old_epoch: int = 0  # states ignored because a higher epoch was seen
+
+    def add_shape(self, msg: ShapeState, now: float) -> None:
+        if msg.epoch < self.epoch:
+            self.old_epoch += 1
+            return
+        if msg.epoch > self.epoch:
+            self.epoch, self.shapes, self.newest_shape = msg.epoch, {}, None
+        self.shapes[msg.tick] = (msg, now)
+        if len(self.shapes) > _KEEP_TICKS:
+            del self.shapes[min(self.shapes)]
+        if self.newest_shape is None or msg.tick >= self.newest_shape[0].tick:
+            self.newest_shape = (msg, now)  # newest tick (lockstep), newest arrival (realtime: tick 0)
+
+    def add_neighbor(self, msg: NeighborPhase, now: float) -> None:
+        by_tick = self.neighbors.setdefault(msg.index, {})
+        by_tick[msg.tick] = (msg, now)
+        if len(by_tick) > _KEEP_TICKS:
+            del by_tick[min(by_tick)]
+        newest = self.newest_neighbor.get(msg.index)
+        if newest is None or msg.tick >= newest[0].tick:
+            self.newest_neighbor[msg.index] = (msg, now)
+
+
+def core_neighbor(msg: NeighborPhase) -> CoreNeighbor:
+    return CoreNeighbor(msg.phase, msg.signed_torque, msg.coupling_offset)
+
+
+class ModuleProcess:
+    """Session objects of one module: hardware, subscriptions, publishers, counters."""
+
+    def __init__(self, session, spec: core.ModuleSpec, robot: str, args, log: logging.Logger):
+        self.spec, self.robot, self.args, self.log = spec, robot, args, log
+        self.counter = RejectionCounter()
+        self.inbox = Inbox(session)
+        self.hw = SimulatedHardware(session, self.inbox, robot, spec.index, spec.n_modules,
+                                    encoder_decoder(robot, self.counter))
+        self.shape_decoder = Decoder(robot, ShapeState, counter=self.counter)
+        self.neighbor_decoder = Decoder(robot, NeighborPhase, counter=self.counter)
+        self.rx = Received()
+        self.state = core.State()
+        self.rate = RateMeter()
+        self.seq = {"feedback": 0, "neighbor": 0}
+        self.last_sent: list = []  # the last tick's outputs, for re-sending
+        self.logged_status = "starting"
+        self.feedback_pub = declare_control_publisher(session, keys.module_feedback(robot, spec.index))
+        self.neighbor_pub = declare_control_publisher(session, keys.module_neighbor(robot, spec.index)) \
+            if spec.is_cpg else None
+        if spec.is_active:
+            self.inbox.subscribe(keys.head_shape(robot), SHAPE)
+        if spec.is_cpg:
+            for m in (spec.previous, spec.following):
+                if m is not None:
+                    self.inbox.subscribe(keys.module_neighbor(robot, m), NEIGHBOR)
+        self.token = declare_alive(session, robot, "module", spec.index)  # after the subscriptions
+
+    # -- input --------------------------------------------------------------------
+    def dispatch(self, d: Delivery, now: float) -> None:
+        if d.tag == ENCODERS:
+            self.hw.accept(d, now)
+        elif d.tag == SHAPE:
+            msg = self.shape_decoder.decode(d.raw, now)
+            if msg is not None and (msg.basis == "cpg") != self.spec.is_cpg:
+                self.counter.reject(d.raw.key, INCONSISTENT, now, f"basis {msg.basis!r} for {self.spec.controller}")
+            elif msg is not None:
+                self.rx.add_shape(msg, now)
+        elif d.tag == NEIGHBOR:
+            msg = self.neighbor_decoder.decode(d.raw, now)
+            if msg is not None:
+                self.rx.add_neighbor(msg, now)
+
+    # -- output -------------------------------------------------------------------
+    def publish(self, reading, inputs: core.Inputs, out: core.Outputs, tick: int, now: float) -> None:
+        shape = inputs.shape
+        t = inputs.t
+        self.hw.write(out.motor_angle, out.mode, t, tick)
+        self.seq["feedback"] += 1
+        fb = ModuleFeedback(
+            robot=self.robot, index=self.spec.index, stamp=now, seq=self.seq["feedback"], tick=tick, t=t,
+            output_angle=reading.output, motor_angle=reading.motor,
+            torque=_clip(out.torque, TORQUE_LIMIT), setpoint=_clip(out.setpoint, TWO_PI), status=out.status,
+            shape_seq=shape.seq if shape is not None else 0, shape_epoch=shape.epoch if shape is not None else 0,
+            loop_rate_hz=self.rate.rate())
+        self.feedback_pub.put(encode(fb))
+        nb = None
+        if out.neighbor is not None:
+            self.seq["neighbor"] += 1
+            nb = NeighborPhase(robot=self.robot, index=self.spec.index, stamp=now, seq=self.seq["neighbor"],
+                               tick=tick, t=t, phase=out.neighbor.phase,
+                               signed_torque=_clip(out.neighbor.signed_torque, TORQUE_LIMIT),
+                               coupling_offset=out.neighbor.offset)
+            self.neighbor_pub.put(encode(nb))
+        self.last_sent = [(reading, out, tick, fb, nb)]
+        if out.status != self.logged_status:
+            self.log.info("status %s at t=%.3f s (tick %d)", out.status, t, tick)
+            self.logged_status = out.status
+
+    def resend(self, now: float) -> None:
+        """The last tick's messages again, with new sequence numbers (duplicates of a tick are ignored)."""
+        if not self.last_sent:
+            return
+        reading, out, tick, fb, nb = self.last_sent[0]
+        self.hw.write(out.motor_angle, out.mode, fb.t, tick)
+        self.seq["feedback"] += 1
+        self.feedback_pub.put(encode(_with(fb, seq=self.seq["feedback"], stamp=now)))
+        if nb is not None:
+            self.seq["neighbor"] += 1
+            self.neighbor_pub.put(encode(_with(nb, seq=self.seq["neighbor"], stamp=now)))
+
+    def close(self) -> None:
+        self.inbox.close()
+        self.token.undeclare()
+
+
+def _clip(value: float, limit: float) -> float:
+    return float(min(max(value, -limit), limit))
+
+
+def _with(msg, **changes):
+    return replace(msg, **changes)
+
+
+# -- lockstep -------------------------------------------------------------------------
+def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
+    """Tick k when its inputs are here (or their wait ran out); see the module docstring."""
+    spec, args = p.spec, p.args
+    done: int | None = None
+    last_sent = time.monotonic()
+    missed = {"shape": False, "neighbor": False}
+    initial: dict | None = None
+    give_up = math.inf  # when the tick waiting for inputs goes on without them
+    while not stop:
+        now = time.monotonic()
+        d = p.inbox.get(min(0.1, max(0.0, min(last_sent + args.resend, give_up) - now)))
+        now = time.monotonic()
+        if d is not None:
+            p.dispatch(d, now)
+            for d in p.inbox.drain():
+                p.dispatch(d, now)
+        reading = p.hw.peek()
+        if reading is None or (done is not None and reading.tick <= done):
+            if done is not None and now - last_sent >= args.resend:
+                p.resend(now)
+                last_sent = now
+            continue
+        k = reading.tick
+        if spec.is_cpg and initial is None:
+            initial = core.initial_neighbor_messages(spec, reading.t)
+        entry = p.rx.shapes.get(k) if spec.is_active else None
+        previous, following, have_neighbors = _lockstep_neighbors(p, k, initial if k == 0 else None)
+        have_shape = entry is not None or not spec.is_active
+        waited = now - reading.received
+        budget_shape = 0.005 if missed["shape"] else args.input_timeout
+        budget_nb = 0.005 if missed["neighbor"] else args.input_timeout
+        ready = (have_shape or waited > budget_shape) and (have_neighbors or waited > budget_nb)
+        give_up = reading.received + max(0.0 if have_shape else budget_shape, 0.0 if have_neighbors else budget_nb)
+        if not ready:
+            if done is not None and now - last_sent >= args.resend:
+                p.resend(now)
+                last_sent = now
+            continue
+        missed["shape"], missed["neighbor"] = not have_shape, not have_neighbors
+        if entry is None and spec.is_active:
+            entry = p.rx.newest_shape  # late head: the newest state, dead-reckoned from its own time
+        shape_msg = entry[0] if entry is not None else None
+        shape_age = max(0.0, reading.t - shape_msg.t) if shape_msg is not None else math.inf
+        inputs = core.Inputs(t=reading.t, shape_t=reading.t, motor=reading.motor, output=reading.output,
+                             shape=shape_msg, shape_age=shape_age, encoder_age=0.0,
+                             previous=previous, following=following)
+        p.state, out = core.update(spec, p.state, inputs)
+        p.rate.tick(now)
+        p.publish(reading, inputs, out, k, now)
+        done, last_sent, give_up = k, now, math.inf
+
+
+def _lockstep_neighbors(p: ModuleProcess, k: int, initial: dict | None):
+    """(previous, following, all here) for tick k: the neighbours' messages of tick k-1."""
+    spec = p.spec
+    if not spec.is_cpg:
+        return None, None, True
+    found, complete = [], True
+    for m in (spec.previous, spec.following):
+        if m is None:
+            found.append(None)
+        elif initial is not None:
+            found.append(initial[m])
+        else:
+            got = p.rx.neighbors.get(m, {}).get(k - 1)
+            if got is None:
+                complete = False
+                newest = p.rx.newest_neighbor.get(m)
+                found.append(core_neighbor(newest[0]) if newest is not None else None)
+            else:
+                found.append(core_neighbor(got[0]))
+    return found[0], found[1], complete
+
+
+# -- realtime -------------------------------------------------------------------------
+def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
+    """Fixed rate on the wall clock, newest inputs, ages from their arrival times."""
+    spec = p.spec
+    clock = FixedRate(spec.dt)
+    start = time.monotonic()
+    neighbor_timeout = spec.deadlines.shape_grace
+    while not stop:
+        clock.wait(stop)
+        if stop:
+            break
+        now = time.monotonic()
+        for d in p.inbox.drain():
+            p.dispatch(d, now)
+        reading = p.hw.peek()
+        if reading is None:
+            continue  # nothing to measure yet: no command, no feedback
+        shape, shape_age, shape_t = None, math.inf, now - start
+        if spec.is_active and p.rx.newest_shape is not None:
+            shape, arrived = p.rx.newest_shape
+            shape_age = now - arrived
+            shape_t = shape.t + shape_age  # the head's time base, carried forward locally
+        nbs = []
+        for m in (spec.previous, spec.following):
+            got = p.rx.newest_neighbor.get(m) if m is not None else None
+            nbs.append(core_neighbor(got[0]) if got is not None and now - got[1] <= neighbor_timeout else None)
+        inputs = core.Inputs(t=now - start, shape_t=shape_t, motor=reading.motor, output=reading.output,
+                             shape=shape, shape_age=shape_age, encoder_age=now - reading.received,
+                             previous=nbs[0], following=nbs[1])
+        p.state, out = core.update(spec, p.state, inputs)
+        p.rate.tick(now)
+        p.publish(reading, inputs, out, 0, now)
+
+
+# -- entry point ----------------------------------------------------------------------
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="snake module", description="One SEA module: encoders -> setpoint -> motor.")
+    ap.add_argument("--index", type=int, required=True, help="module index, 0 at the head end")
+    add_run_arguments(ap)
+    add_config_arguments(ap, mode_flag="--zenoh-mode")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        spec = core.make_spec(args.index, args.modules, args.controller, args.overrides, args.initial_phase,
+                              args.rate)
+        conf = config_from_args(args)
+    except (ValueError, ConfigError) as err:
+        print(f"snake module: error: {err}", file=sys.stderr)
+        return 2
+    log = setup_logging(f"module{args.index}", args.verbose)
+    stop = StopFlag().install()
+    try:
+        with open_session(conf) as session:
+            p = ModuleProcess(session, spec, args.robot, args, log)
+            log.info("up: robot %s, %s, %s at %.0f Hz, %s joint", args.robot, args.controller, args.mode,
+                     args.rate, "active" if spec.is_active else "pitch")
+            try:
+                (run_lockstep if args.mode == "lockstep" else run_realtime)(p, stop)
+            finally:
+                p.close()
+                log.info("stopped; rejected %s", p.counter.by_reason() or "nothing")
+    except ConfigError as err:
+        print(f"snake module: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

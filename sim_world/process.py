@@ -1,0 +1,293 @@
+"""`snake world ...`: PyBullet stands in for the robot; encoders out, motor commands in.
+
+The trial loop is sim_world.loop.run_loop, the one `snake trial` runs; only the
+command source differs:
+
+- lockstep: publish tick k's EncoderReading (and ClockTick), wait for tick
+  k's MotorCommand of every module whose token is present (``--input-timeout``
+  for a module that answered last tick, 5 ms for one that did not; the
+  encoders are re-sent every ``--resend`` s while waiting), apply them, step.
+  Tick 0 waits until the head and every module hold a liveliness token.
+- realtime: one tick per control period on the wall clock, the newest
+  command of each module.
+A module that stops sending keeps its motor at its last command, as a motor
+driver would. Progress goes to stdout as one JSON object per line (the
+launcher's status line); the result is the JSON `snake trial` writes.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from deploy.args import add_run_arguments, positive
+from transport import keys
+from transport.inbox import Inbox
+from transport.liveliness import LivelinessWatcher, declare_alive
+from transport.messages import ClockTick, EncoderReading, MotorCommand
+from transport.rejections import RejectionCounter
+from transport.runtime import FixedRate, StopFlag, setup_logging
+from transport.schema import encode
+from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
+    declare_control_publisher, open_session
+
+PROGRESS_PERIOD = 0.5  # s of wall time between progress lines
+
+
+class WorldLink:
+    """The world's side of the wire: encoder and clock publishers, the modules' commands, tokens."""
+
+    def __init__(self, session, robot: str, n_modules: int, dt: float):
+        self.robot, self.n, self.dt = robot, n_modules, dt
+        self.counter = RejectionCounter()
+        self.decoder = Decoder(robot, MotorCommand, counter=self.counter)
+        self.inbox = Inbox(session)
+        self.inbox.subscribe(keys.all_commands(robot), "command")
+        self.watcher = LivelinessWatcher(session, robot)
+        self.enc_pub = declare_control_publisher(session, keys.world_encoders(robot))
+        self.clock_pub = declare_control_publisher(session, keys.world_clock(robot))
+        self.seq = 0
+        self.frame: tuple | None = None  # (tick, t, motor, output) of the last frame, for re-sending
+        self.newest: dict[int, MotorCommand] = {}
+        self.token = declare_alive(session, robot, "world", "world")
+
+    def publish(self, tick: int, t: float, motor, output, now: float) -> None:
+        self.frame = (tick, t, tuple(float(v) for v in motor), tuple(float(v) for v in output))
+        self.resend(now)
+
+    def resend(self, now: float) -> None:
+        tick, t, motor, output = self.frame
+        self.seq += 1
+        self.enc_pub.put(encode(EncoderReading(robot=self.robot, stamp=now, seq=self.seq, tick=tick, t=t,
+                                               n_modules=self.n, motor_angle=motor, output_angle=output)))
+        self.clock_pub.put(encode(ClockTick(robot=self.robot, stamp=now, seq=self.seq, tick=tick, t=t, dt=self.dt)))
+
+    def collect(self, timeout: float) -> list[MotorCommand]:
+        first = self.inbox.get(timeout)
+        now = time.monotonic()
+        self.watcher.poll(now)
+        got = []
+        for d in ([first] if first is not None else []) + self.inbox.drain():
+            msg = self.decoder.decode(d.raw, now)
+            if msg is not None and msg.index < self.n:
+                self.newest[msg.index] = msg
+                got.append(msg)
+        return got
+
+    def present(self) -> tuple[set[int], bool]:
+        """(modules holding a token, some head holds one)."""
+        return set(self.watcher.alive_modules()) & set(range(self.n)), bool(self.watcher.alive("head"))
+
+    def close(self) -> None:
+        self.inbox.close()
+        self.watcher.close()
+        self.token.undeclare()
+
+
+def apply(command: np.ndarray, msg: MotorCommand, output_angle: float) -> None:
+    """A module's command into the world's command vector: position/hold track it, limp follows the joint."""
+    command[msg.index] = output_angle if msg.mode == "limp" else msg.motor_angle
+
+
+class LockstepSource:
+    """Tick k's commands, waited for; see the module docstring."""
+
+    def __init__(self, link: WorldLink, stop: StopFlag, input_timeout: float, resend: float):
+        self.link, self.stop = link, stop
+        self.input_timeout, self.resend = input_timeout, resend
+        self.command = np.zeros(link.n)
+        self.missed: set[int] = set()
+        self.waits: list[float] = []  # s from publishing tick k to the last command of tick k
+
+    def __call__(self, tick: int, enc):
+        link = self.link
+        start = time.monotonic()
+        link.publish(tick, enc.t, enc.motor, enc.output, start)
+        got: dict[int, MotorCommand] = {}
+        last_sent, timeout = start, 0.0
+        while not self.stop:
+            for msg in link.collect(timeout):
+                if msg.tick == tick:
+                    got[msg.index] = msg
+            now = time.monotonic()
+            alive, _ = link.present()
+            waiting = [m for m in alive if m not in got]
+            if not waiting:
+                break
+            budget = max(0.005 if m in self.missed else self.input_timeout for m in waiting)
+            if now - start >= budget:
+                break
+            if now - last_sent >= self.resend:
+                link.resend(now)
+                last_sent = now
+            timeout = min(0.1, max(0.0, min(last_sent + self.resend, start + budget) - now))
+        if self.stop:
+            return None
+        self.waits.append(time.monotonic() - start)
+        self.missed = {m for m in range(link.n) if m not in got}
+        for msg in got.values():
+            apply(self.command, msg, float(enc.output[msg.index]))
+        return self.command
+
+
+class RealtimeSource:
+    """One tick per control period on the wall clock; the newest command of each module."""
+
+    def __init__(self, link: WorldLink, stop: StopFlag, dt: float):
+        self.link, self.stop = link, stop
+        self.clock = FixedRate(dt)
+        self.command = np.zeros(link.n)
+        self.waits: list[float] = []
+        self.ages: list[float] = []  # s, age of the newest command of module 0 at each tick
+
+    def __call__(self, tick: int, enc):
+        self.clock.wait(self.stop)
+        if self.stop:
+            return None
+        now = time.monotonic()
+        self.link.publish(tick, enc.t, enc.motor, enc.output, now)
+        self.link.collect(0.0)
+        for msg in self.link.newest.values():
+            apply(self.command, msg, float(enc.output[msg.index]))
+        if self.link.newest:
+            self.ages.append(now - min(m.stamp for m in self.link.newest.values()))
+        return self.command
+
+
+def wait_for_everyone(link: WorldLink, stop: StopFlag, timeout: float, log) -> bool:
+    """Before tick 0: every module's token and a head's."""
+    deadline = time.monotonic() + timeout
+    while not stop and time.monotonic() < deadline:
+        link.collect(0.05)
+        modules, head = link.present()
+        if head and len(modules) == link.n:
+            return True
+    modules, head = link.present()
+    log.error("start-up: %d of %d modules and %s after %.0f s", len(modules), link.n,
+              "the head" if head else "no head", timeout)
+    return False
+
+
+class Progress:
+    """One JSON line per PROGRESS_PERIOD: sim time, displacement, fan-in wait, rejections."""
+
+    def __init__(self, source, link: WorldLink, duration: float):
+        self.source, self.link, self.duration = source, link, duration
+        self.start_xy = None
+        self.wall0 = time.monotonic()
+        self.next = self.wall0
+
+    def __call__(self, world, tick: int, markers: np.ndarray) -> None:
+        now = time.monotonic()
+        xy = markers.mean(axis=0)
+        if self.start_xy is None:
+            self.start_xy = xy
+        if now < self.next:
+            return
+        self.next = now + PROGRESS_PERIOD
+        waits = self.source.waits[-200:]
+        modules, head = self.link.present()
+        line = {"progress": {
+            "t": world.t, "duration": self.duration, "tick": tick, "wall": now - self.wall0,
+            "displacement_m": float(np.hypot(*(xy - self.start_xy))),
+            "wait_ms_p50": 1e3 * float(np.median(waits)) if waits else None,
+            "wait_ms_max": 1e3 * float(np.max(waits)) if waits else None,
+            "modules_alive": len(modules), "head_alive": head,
+            "rejected": self.link.counter.total(),
+        }}
+        self.source.waits[:] = waits
+        print(json.dumps(line), flush=True)
+
+
+def trial_config(args):
+    """The TrialConfig of these flags: the same fields `snake trial` sets, so the numbers agree."""
+    from sim_world.params import RobotParams
+    from sim_world.pegs import PegParams
+    from sim_world.trial import TrialConfig
+
+    pegs = PegParams(kind=args.pegs)
+    if args.spacing is not None:
+        pegs = dataclasses.replace(pegs, spacing=args.spacing)
+    robot = RobotParams() if args.modules == RobotParams().n_modules else RobotParams(n_modules=args.modules)
+    return TrialConfig(controller=args.controller, seed=args.seed, pegs=pegs, duration=args.duration,
+                       overrides=args.overrides, control_dt=1.0 / args.rate, robot=robot,
+                       stop_on_escape=not args.no_stop_on_escape)
+
+
+def parser() -> argparse.ArgumentParser:
+    from sim_world.pegs import PEG_KINDS
+
+    ap = argparse.ArgumentParser(prog="snake world", description="PyBullet world: encoders out, commands in.")
+    add_run_arguments(ap)
+    ap.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
+    ap.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
+    ap.add_argument("--spacing", type=positive, default=None, help="peg spacing, m")
+    ap.add_argument("--duration", type=positive, default=120.0, help="time limit, s of simulated time")
+    ap.add_argument("--no-stop-on-escape", action="store_true", help="run the whole duration")
+    ap.add_argument("--startup-timeout", type=positive, default=60.0,
+                    help="lockstep: wait this long (s) for every process's token before tick 0")
+    ap.add_argument("--json", type=Path, default=None, help="write the trial result here (as `snake trial`)")
+    ap.add_argument("--plot", type=Path, default=None, help="write a top-view PNG here")
+    add_config_arguments(ap, mode_flag="--zenoh-mode")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    from head_planner.controller import controller_params
+    from sim_world.loop import run_loop
+    from sim_world.trial import initial_conditions
+
+    args = parser().parse_args(argv)
+    try:
+        config = trial_config(args)
+        omega_t = controller_params(args.controller, args.overrides).wave.omega_t
+        conf = config_from_args(args)
+    except (ValueError, ConfigError) as err:
+        print(f"snake world: error: {err}", file=sys.stderr)
+        return 2
+    log = setup_logging("world", args.verbose)
+    stop = StopFlag().install()
+    init = initial_conditions(config.seed, config.position_jitter)
+    with open_session(conf) as session:
+        link = WorldLink(session, args.robot, config.robot.n_modules, config.control_dt)
+        try:
+            if args.mode == "lockstep":
+                if not wait_for_everyone(link, stop, args.startup_timeout, log):
+                    return 1
+                source = LockstepSource(link, stop, args.input_timeout, args.resend)
+            else:
+                source = RealtimeSource(link, stop, config.control_dt)
+            log.info("up: robot %s, seed %d, %s, %s, %d modules, %.0f s", args.robot, args.seed,
+                     args.controller, args.mode, config.robot.n_modules, config.duration)
+            wall0 = time.perf_counter()
+            result = run_loop(config, init, source, omega_t, wall0=wall0, on_tick=Progress(source, link, config.duration))
+        finally:
+            link.close()
+    out = result.to_json()  # the keys of `snake trial`, plus one of our own
+    out["distributed"] = {"mode": args.mode, "rejected": dict(link.counter.by_reason()),
+                          "stopped": bool(stop)}
+    if isinstance(source, RealtimeSource):
+        out["distributed"]["missed_ticks"] = source.clock.missed
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=1))
+    if args.plot is not None:
+        from sim_world.plot import plot_trial
+
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot_trial(result, args.plot)
+    print(json.dumps({"result": {k: out[k] for k in ("cycles_per_meter", "distance_m", "escaped", "sim_time_s",
+                                                     "wall_time_s")}}), flush=True)
+    log.info("done: %.3f cycles/m, %.3f m, %s, %.1f s sim in %.1f s wall%s", result.cycles_per_meter,
+             result.distance_m, "escaped" if result.escaped else "not escaped", result.sim_time_s,
+             result.wall_time_s, " (stopped)" if stop else "")
+    return 130 if stop and stop.signal else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

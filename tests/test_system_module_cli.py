@@ -1,0 +1,40 @@
+"""`snake module` refuses what it cannot be, with a clear message and exit 2; it imports no physics or plots."""
+import subprocess
+import sys
+
+import pytest
+
+from systemrun import ROOT, finish, start
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--index", "18", "--modules", "18"], "module index 18 does not exist on a robot of 18 modules"),
+    (["--index", "-1"], "module index -1 does not exist"),
+    (["--index", "0", "--controller", "nope"], "unknown controller 'nope'"),
+    (["--index", "0", "--overrides", "{not json"], "--overrides: not JSON"),
+    (["--index", "0", "--overrides", "[1, 2]"], "must be a JSON object"),
+    (["--index", "0", "--overrides", '{"no_such_gain": 1}'], "has no parameter 'no_such_gain'"),
+    (["--index", "0", "--config", "/nonexistent/zenoh.json5"], "zenoh config /nonexistent/zenoh.json5: no such file"),
+    (["--index", "0", "--robot", "Bad Name"], "invalid robot name"),
+])
+def test_bad_index_or_config_exits_2_with_a_clear_message(argv, message):
+    code, _out, err = finish(start("module", *argv), 30)
+    assert code == 2, err
+    assert message in err, err
+    assert "Traceback" not in err
+
+
+def test_a_malformed_config_file_exits_2(tmp_path):
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{mode: 'peer' listen: }")
+    code, _out, err = finish(start("module", "--index", "3", "--config", str(bad)), 30)
+    assert code == 2 and f"zenoh config {bad}" in err and "Traceback" not in err, err
+
+
+def test_the_module_process_imports_no_pybullet_or_matplotlib():
+    code = ("import sys, snake_cli, modules.process; snake_cli._load(snake_cli.COMMANDS['module']); "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'pybullet', 'pybullet_utils', 'matplotlib', "
+            "'sim_world', 'pybullet_data'}))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

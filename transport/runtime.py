@@ -1,0 +1,89 @@
+"""What every process loop needs besides Zenoh: a stop flag, a fixed-rate clock, a rate meter.
+
+SIGINT and SIGTERM only set a flag: the loops wait in bounded steps and check
+it, so a process always leaves through its ``with`` blocks (sessions closed,
+tokens withdrawn) instead of dying inside a Zenoh call.
+"""
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM (after :meth:`install`) or by :meth:`set`."""
+
+    def __init__(self):
+        self.is_set = False
+        self.signal: int | None = None
+
+    def install(self) -> "StopFlag":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+        return self
+
+    def _on_signal(self, signum, _frame) -> None:
+        self.is_set, self.signal = True, signum
+
+    def set(self) -> None:
+        self.is_set = True
+
+    def __bool__(self) -> bool:
+        return self.is_set
+
+
+@dataclass
+class FixedRate:
+    """Ticks at ``period`` on ``time.monotonic``; a late tick is not made up (no burst).
+
+    ``wait(stop)`` sleeps until the next tick (in <= 0.1 s steps so a stop is
+    seen) and returns how late this tick starts; ``missed`` counts ticks skipped.
+    """
+
+    period: float
+    next_time: float | None = None
+    missed: int = 0
+
+    def wait(self, stop: StopFlag | None = None) -> float:
+        now = time.monotonic()
+        if self.next_time is None:
+            self.next_time = now
+        while now < self.next_time and not stop:
+            time.sleep(min(self.next_time - now, 0.1))
+            now = time.monotonic()
+        late = now - self.next_time
+        skipped = int(late // self.period)
+        self.missed += skipped
+        self.next_time += (skipped + 1) * self.period
+        return late
+
+
+@dataclass
+class RateMeter:
+    """Loop rate over the last ``window`` seconds (exponential average of periods), Hz."""
+
+    window: float = 1.0
+    last: float | None = None
+    period: float | None = None
+    _times: list = field(default_factory=list)
+
+    def tick(self, now: float) -> float:
+        if self.last is not None and now > self.last:
+            dt = now - self.last
+            alpha = min(1.0, dt / self.window)
+            self.period = dt if self.period is None else (1 - alpha) * self.period + alpha * dt
+        self.last = now
+        return self.rate()
+
+    def rate(self) -> float:
+        return 0.0 if not self.period else min(1e5, 1.0 / self.period)
+
+
+def setup_logging(name: str, verbose: bool = False) -> logging.Logger:
+    """One stderr line per event, prefixed with the process name (the launcher shows them)."""
+    logging.basicConfig(stream=sys.stderr, level=logging.DEBUG if verbose else logging.INFO,
+                        format=f"%(asctime)s {name} %(levelname)s %(message)s", datefmt="%H:%M:%S")
+    return logging.getLogger(name)
