@@ -1,0 +1,39 @@
+"""The module's input-age policy, driven by hand (time is an argument)."""
+import math
+
+from deploy.graph import RunOptions, build_graph, from_json, to_json
+from modules.policy import Deadlines, hold_angle, module_status
+from modules.sea import SeaParams
+from sim_world.params import RobotParams
+
+D = Deadlines(shape_late=0.0075, shape_grace=0.25, encoder_timeout=0.05)
+
+
+def test_late_shape_dead_reckons_then_safe_stops():
+    assert module_status(math.inf, 0.0, D) == "starting"
+    assert module_status(0.0, 0.0, D) == "ok"
+    assert module_status(0.1, 0.0, D) == "dead_reckoning"
+    assert module_status(0.26, 0.0, D) == "safe_stop"
+    assert module_status(0.0, 0.06, D) == "stale_encoders"
+    assert module_status(math.inf, 0.0, D, needs_shape=False) == "ok"  # a pitch module
+
+
+def test_a_hold_keeps_the_angle_latched_when_it_began():
+    latched = hold_angle("safe_stop", "dead_reckoning", None, 0.3, 0.5)
+    assert latched == 0.3
+    assert hold_angle("safe_stop", "safe_stop", latched, 0.9, 0.5) == 0.3  # pushed later: still 0.3
+    assert hold_angle("stale_encoders", "ok", None, 0.3, 0.5) == 0.5  # angle unknown: last command
+    assert hold_angle("ok", "safe_stop", 0.3, 0.9, 0.5) is None
+
+
+def test_module_actuator_figures_match_the_world():
+    robot = RobotParams()
+    assert SeaParams() == SeaParams(k_spring=robot.k_spring, joint_limit=robot.joint_limit)
+
+
+def test_the_graph_round_trips_and_names_one_node_per_module():
+    graph = build_graph(RunOptions(modules=6, controller="cpg-decentral"))
+    assert from_json(to_json(graph)) == graph
+    modules = graph.by_role("module")
+    assert [n.command[:4] for n in modules] == [("snake", "module", "--index", str(i)) for i in range(6)]
+    assert "module/i-2/neighbor" in modules[2].inputs and "head/shape" not in modules[1].inputs
