@@ -10,7 +10,7 @@ import logging
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 
 class StopFlag:
@@ -68,7 +68,6 @@ class RateMeter:
     window: float = 1.0
     last: float | None = None
     period: float | None = None
-    _times: list = field(default_factory=list)
 
     def tick(self, now: float) -> float:
         if self.last is not None and now > self.last:
