@@ -24,14 +24,15 @@ from head_planner.windows import windows_on_body
 _SPATIAL = frozenset({"amplitude", "omega_s"})
 _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "serpenoid": (ShapeParams, {"basis": "global", "compliant": frozenset()}),
-    "amp": (ShapeParams, {"basis": "halfwave", "compliant": frozenset({"amplitude"})}),
-    "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL}),
+    "amp": (ShapeParams, {"basis": "halfwave", "compliant": frozenset({"amplitude"}), "steepness": 23.5}),
+    "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL, "steepness": 71.3}),
     "amp-wave-phase": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL | {"phase"}}),
     "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}}),
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0}),
     "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"})}),
     "cpg-central": (CPGParams, {"feedback": "central"}),
-    "cpg-decentral": (CPGParams, {"feedback": "decentral"}),
+    "cpg-decentral": (CPGParams, {"feedback": "decentral", "coupling": 3.48, "offset_feedback_gain": 2.41,
+                                  "amplitude_feedback_gain": 0.624}),
 }
 CONTROLLER_NAMES = tuple(_PRESETS)
 

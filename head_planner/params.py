@@ -40,11 +40,12 @@ class ShapeParams:
     wave: WaveParams = field(default_factory=WaveParams)
     basis: str = "halfwave"
     compliant: frozenset = frozenset({"amplitude", "omega_s", "phase"})
-    amplitude_gains: Admittance = Admittance(mass=0.2, damping=2.0, stiffness=6.0)
-    omega_s_gains: Admittance = Admittance(mass=0.015, damping=0.11, stiffness=0.2)
-    phase_gains: Admittance = Admittance(mass=0.25, damping=1.5, stiffness=1.0)
+    # Tuned on seeds 0-7 by `snake bench tune` (README, "Tuning"): amp-wave-phase's values.
+    amplitude_gains: Admittance = Admittance(mass=0.00747, damping=0.163, stiffness=0.965)
+    omega_s_gains: Admittance = Admittance(mass=0.00546, damping=0.0924, stiffness=0.353)
+    phase_gains: Admittance = Admittance(mass=0.0133, damping=0.0731, stiffness=0.120)
     offset_gains: Admittance = Admittance(mass=0.1, damping=1.0, stiffness=5.0)
-    steepness: float = 40.0  # m of eq. (11), per body length
+    steepness: float = 21.8  # m of eq. (11), per body length
     gaussian_width: float = 0.5  # ψ of eq. (10), as a fraction of a half-wave
     omega_s_bounds: tuple = (math.pi, 6 * math.pi)
     amplitude_bounds: tuple = (0.0, math.pi / 2)
@@ -88,11 +89,12 @@ class CPGParams:
 
     wave: WaveParams = field(default_factory=WaveParams)
     feedback: str = "central"  # "central" (13-14), "decentral" (15-16) or "none"
-    coupling: float = 4.0  # w of eq. (2), 1/s
+    # Tuned on seeds 0-7 by `snake bench tune` (README): cpg-central's values.
+    coupling: float = 1.39  # w of eq. (2), 1/s
     amplitude_rate: float = 10.0  # a of eq. (3), 1/s
     offset_gains: Admittance = Admittance(mass=0.05, damping=0.6, stiffness=1.0)  # Mε, Bε, Kε
-    offset_feedback_gain: float = 0.1  # multiplies the torque term of (13)/(15), rad/(N·m)·Kε
-    amplitude_feedback_gain: float = 0.1  # multiplies the torque term of (14)/(16)
+    offset_feedback_gain: float = 0.185  # multiplies the torque term of (13)/(15)
+    amplitude_feedback_gain: float = 2.26  # multiplies the torque term of (14)/(16)
     offset_bounds: tuple = (0.02, 1.5)  # rad between neighbours
     amplitude_bounds: tuple = (0.0, math.pi / 2)
     initial_phase: float = 0.0

@@ -51,10 +51,10 @@ def test_dead_reckoning_equals_unforced_broadcasts(name, joint_s):
 
 def test_dead_reckoning_keeps_the_phase_rate(joint_s):
     params, state = forced_state("amp-wave-phase", joint_s, 3)
-    later = state.t + 3.0
+    later = state.t + 8.0
     from head_planner.shape_state import advance_state
     moved = advance_state(state, params, later)
-    assert moved.temporal_phase == pytest.approx(state.temporal_phase + 3.0 * state.phase_rate, abs=1e-12)
+    assert moved.temporal_phase == pytest.approx(state.temporal_phase + 8.0 * state.phase_rate, abs=1e-12)
     # every window keeps its own parameters, matched by its phase index
     shift = state.first_index - moved.first_index
     np.testing.assert_array_equal(moved.omega_s[shift:shift + state.n_windows][: moved.n_windows - shift],
