@@ -90,8 +90,9 @@ def maintain_windows(
     if h < 0:  # the head ran ahead of the first window: windows born at the head
         prepend(-h)
         first_index += h
-    elif h >= len(cols["omega_s"]):  # the wave ran backwards past the list
-        raise ValueError("window list lies wholly ahead of the head")
+    elif h >= len(cols["omega_s"]):  # the wave ran backwards past the list: births at the tail
+        for name in cols:
+            cols[name] = np.concatenate((cols[name], np.full(h - len(cols[name]) + 1, birth[name])))
     for _ in range(10_000):
         edges = travelling_edges(temporal_phase, first_index, cols["omega_s"])
         if edges[0] > -pad:

@@ -160,3 +160,14 @@ def test_fused_shape_force_equals_jacobian_transpose(basis, joint_s):
         for block in ("amplitude", "omega_s", "temporal_phase", "offset"):
             np.testing.assert_allclose(getattr(fast, block), getattr(ref, block), rtol=1e-10, atol=1e-12,
                                        err_msg=f"{basis} {block}")
+
+
+@pytest.mark.parametrize("jump", [-40.0, -7.0, 7.0, 40.0])
+def test_windows_follow_any_phase_jump(jump, joint_s):
+    """However far the wave moves, forward or backward, windows cover the body again."""
+    params = controller_params("amp-wave")
+    state = initial_shape_state(params, joint_s, 0.0)
+    moved = with_phase(state, params, state.temporal_phase + jump)
+    assert moved.edges[0] <= -0.5 and moved.edges[-1] >= 1.5
+    np.testing.assert_allclose(shape_function(moved, joint_s), nominal_serpenoid(
+        joint_s, params.wave.amplitude, params.wave.omega_s, state.temporal_phase + jump), atol=1e-12)

@@ -1,5 +1,6 @@
 """The head/module split: module-side setpoints, dead reckoning, and `snake shape`."""
 import json
+import math
 import subprocess
 import sys
 
@@ -56,10 +57,11 @@ def test_dead_reckoning_keeps_the_phase_rate(joint_s):
     moved = advance_state(state, params, later)
     assert moved.temporal_phase == pytest.approx(state.temporal_phase + 8.0 * state.phase_rate, abs=1e-12)
     # every window keeps its own parameters, matched by its phase index
-    shift = state.first_index - moved.first_index
-    np.testing.assert_array_equal(moved.omega_s[shift:shift + state.n_windows][: moved.n_windows - shift],
-                                  state.omega_s[: moved.n_windows - shift])
-    assert shift >= 1  # and the wave moved on: new windows were born at the head
+    before = dict(zip(range(state.first_index, state.first_index + state.n_windows), state.omega_s))
+    after = dict(zip(range(moved.first_index, moved.first_index + moved.n_windows), moved.omega_s))
+    common = set(before) & set(after)
+    assert common and all(before[k] == after[k] for k in common)
+    assert abs(state.phase_rate) * 8.0 > 2 * math.pi and set(after) != set(before)  # windows born and retired
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
