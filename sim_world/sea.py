@@ -35,8 +35,9 @@ def motor_step(
     The motor slews towards its command at most `max_speed`; if that would load the
     spring beyond `peak_torque` it stalls, and if the output side drags the spring
     beyond it the motor is back-driven, so |k (motor - output)| <= peak_torque always.
-    Scalar on purpose: the world calls it 18 times per physics step, where plain floats
-    beat numpy's per-call overhead (use `np.vectorize` for arrays).
+    Scalar on purpose: plain floats beat numpy's per-call overhead on 18 values (use
+    `np.vectorize` for arrays). The world's hot loop inlines this very expression, operation
+    for operation (tested bit-equal in tests/test_world_physics.py).
     """
     reach = max_speed * dt
     move = command - motor

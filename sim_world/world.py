@@ -25,10 +25,11 @@ from pybullet_utils.bullet_client import BulletClient
 
 from sim_world.geometry import Pose
 from sim_world.params import RobotParams, WorldParams, segment_masses
-from sim_world.sea import motor_step, read_encoder
+from sim_world.sea import read_encoder
 from sim_world.urdf import DEFAULT_URDF_PATH, robot_urdf, write_urdf
 
 PEG_HEIGHT = 0.4  # m; the body moves in z = 0, pegs are vertical capsules centred there
+SNAKE_GROUP = 1  # collision filter group of the robot's pieces (PyBullet's default for dynamic bodies)
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,10 @@ class SnakeWorld:
         for link in self._pieces:
             c.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0, lateralFriction=1.0,
                              spinningFriction=0.0, rollingFriction=0.0, restitution=0.0)
+            # The pieces never collide with each other (no self-collision; PyBullet rejects
+            # those pairs only after the broadphase has found them): keep them out of the pair
+            # cache. Pegs and the plane are static (group 2) and still collide with every piece.
+            c.setCollisionFilterGroupMask(self.body, link, SNAKE_GROUP, ~SNAKE_GROUP)
         c.setJointMotorControlArray(self.body, self._joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n)
         for k, angle in enumerate(np.asarray(pose.joints, dtype=float)):
             c.resetJointState(self.body, k, float(angle), 0.0)
@@ -101,13 +106,21 @@ class SnakeWorld:
         # (no ground body, no gravity: nothing else would stop a slow drift out of plane).
         wz = 2.0 * math.pi * world.plane_hz
         self._kz, self._cz = (mass * wz * wz).tolist(), (2.0 * mass * wz).tolist()
-        self._piece_consts = list(zip(self._pieces, self._mu_mg, self._kz, self._cz))
+        # per piece: link, -mu m g, -k_z, c_z (negated once here: the same IEEE results as negating per step)
+        self._piece_consts = [(link, -mu_mg, -kz, cz)
+                              for link, mu_mg, kz, cz in zip(self._pieces, self._mu_mg, self._kz, self._cz)]
         self.pegs_xy = np.asarray(pegs_xy, dtype=float).reshape(-1, 2)
         self._peg_shape = (c.createCollisionShape(pybullet.GEOM_CAPSULE, radius=peg_radius, height=PEG_HEIGHT)
                            if len(self.pegs_xy) else -1)
         self._peg_radius = peg_radius
         self.active_pegs: dict[int, int] = {}  # peg index -> PyBullet body id
         self._cmd = [0.0] * n
+        # hot-loop constants, computed exactly as sea.motor_step and friction.coulomb_friction do
+        self._k = robot.k_spring
+        self._reach = robot.max_speed * world.physics_dt  # motor travel per step
+        self._slack = robot.peak_torque / robot.k_spring  # motor-output deflection at peak torque
+        self._eps2 = world.friction_eps * world.friction_eps
+        self._limit = robot.joint_limit
         self._steps = 0
         self._next_refresh = 0.0
         self._disturbance: dict[int, tuple[float, float, float]] = {}
@@ -159,8 +172,11 @@ class SnakeWorld:
         body, cid = self.body, self._cid
         self._output = [j[0] for j in self._get_joints(body, self._joints, cid)]
         self._links = links = self._get_links(body, self._joints, 1, 0, cid)
-        self._com = [self._get_base_pos(body, cid)[0]] + [link[0] for link in links]
-        self._vel = [self._get_base_vel(body, cid)[0]] + [link[6] for link in links]
+        com = [link[0] for link in links]
+        com.insert(0, self._get_base_pos(body, cid)[0])
+        vel = [link[6] for link in links]
+        vel.insert(0, self._get_base_vel(body, cid)[0])
+        self._com, self._vel = com, vel
 
     @property
     def t(self) -> float:
@@ -181,18 +197,18 @@ class SnakeWorld:
     def read_encoders(self) -> EncoderReading:
         """Both encoders of every module (noise and quantization from RobotParams)."""
         r = self.robot
-        return EncoderReading(
-            t=self.t,
-            motor=read_encoder(self._motor, r.encoder_resolution, r.encoder_noise, self._rng),
-            output=read_encoder(self._output, r.encoder_resolution, r.encoder_noise, self._rng),
-        )
+        # one call for both: noise is drawn motor row first, as two calls would
+        both = read_encoder(np.array((self._motor, self._output)), r.encoder_resolution, r.encoder_noise, self._rng)
+        return EncoderReading(t=self.t, motor=both[0], output=both[1])
 
     def write_motor_commands(self, command: np.ndarray) -> None:
         """Per-module motor position commands (rad), clamped to the joint range; held until rewritten."""
         command = np.asarray(command, dtype=float)
-        if command.shape != (self.robot.n_modules,) or not np.all(np.isfinite(command)):
+        if command.shape != (self.robot.n_modules,) or not np.isfinite(command).all():
             raise ValueError(f"need {self.robot.n_modules} finite motor commands, got {command!r}")
-        self._cmd = np.clip(command, -self.robot.joint_limit, self.robot.joint_limit).tolist()
+        high = self._limit
+        low = -high
+        self._cmd = [high if c > high else low if c < low else c for c in command.tolist()]
 
     def step(self, duration: float) -> None:
         """Advance simulated time by `duration`, a whole number of physics steps."""
@@ -201,35 +217,60 @@ class SnakeWorld:
             raise ValueError(f"duration {duration} is not a multiple of the physics step {self.params.physics_dt}")
         if self.t >= self._next_refresh - 1e-12:
             self._refresh_pegs()
-        for _ in range(n_steps):
-            self.substep()
+        self._advance(n_steps)
 
     def substep(self) -> None:
         """One physics step (see the module docstring for the order)."""
-        r, w = self.robot, self.params
-        k, body, push, cid, frame = r.k_spring, self.body, self._push, self._cid, pybullet.WORLD_FRAME
-        torque = [k * (m - o) for m, o in zip(self._motor, self._output)]
-        self._set_joints(body, self._joints, pybullet.TORQUE_CONTROL, forces=torque, physicsClientId=cid)
+        self._advance(1)
+
+    def _advance(self, n_steps: int) -> None:
+        """`n_steps` physics steps. The hot loop: plain floats and lists, constants hoisted
+        (numpy's per-call overhead on 18 or 19 values costs more than the arithmetic)."""
+        body, cid, joints, frame = self.body, self._cid, self._joints, pybullet.WORLD_FRAME
+        set_joints, push, step = self._set_joints, self._push, self._step
+        get_joints, get_links, get_base_pos, get_base_vel = (
+            self._get_joints, self._get_links, self._get_base_pos, self._get_base_vel)
+        torque_mode, sqrt = pybullet.TORQUE_CONTROL, math.sqrt
+        k, reach, slack, eps2 = self._k, self._reach, self._slack, self._eps2
+        back = -reach
+        consts = self._piece_consts if self._model_ground else ()
+        disturbance = list(self._disturbance.items())
+        cmd, motor, output, com, vel = self._cmd, self._motor, self._output, self._com, self._vel
+        for _ in range(n_steps):
+            # 1. the spring: torque = k (motor - output), the value a module computes from
+            # noise-free encoders (bit-exact)
+            torque = [k * (m - o) for m, o in zip(motor, output)]
+            set_joints(body, joints, torque_mode, forces=torque, physicsClientId=cid)
+            # 2. the sleeve and the board (sim_world.friction.coulomb_friction, inlined and
+            # tested equal), at each piece's centre of mass
+            for (link, minus_mu_mg, minus_kz, cz), (vx, vy, vz), pos in zip(consts, vel, com):
+                scale = minus_mu_mg / sqrt(vx * vx + vy * vy + eps2)
+                push(body, link, (scale * vx, scale * vy, minus_kz * pos[2] - cz * vz), pos, frame, cid)
+            for link, force in disturbance:
+                push(body, link, force, com[link + 1], frame, cid)
+            # 3. physics
+            step(cid)
+            # 4. read back, then the motors (sea.motor_step, inlined and tested equal): slew
+            # towards the command at most `reach`, then clamp to output +- peak torque / k
+            output = [j[0] for j in get_joints(body, joints, cid)]
+            links = get_links(body, joints, 1, 0, cid)
+            com = [link[0] for link in links]
+            com.insert(0, get_base_pos(body, cid)[0])
+            vel = [link[6] for link in links]
+            vel.insert(0, get_base_vel(body, cid)[0])
+            motor = [high if wanted > high else low if wanted < low else wanted
+                     for m, c, o in zip(motor, cmd, output)
+                     for move in (c - m,)
+                     for wanted in (m + (reach if move > reach else back if move < back else move),)
+                     for high, low in ((o + slack, o - slack),)]
+        self._steps += n_steps
         self.last_applied_torque = torque
-        # sim_world.friction.coulomb_friction, inlined (tested equal): numpy's per-call
-        # overhead would double the cost of this loop.
-        if self._model_ground:
-            eps2, sqrt = w.friction_eps * w.friction_eps, math.sqrt
-            for (link, mu_mg, kz, cz), (vx, vy, vz), pos in zip(self._piece_consts, self._vel, self._com):
-                scale = -mu_mg / sqrt(vx * vx + vy * vy + eps2)
-                push(body, link, (scale * vx, scale * vy, -kz * pos[2] - cz * vz), pos, frame, cid)
-        for link, force in self._disturbance.items():
-            push(body, link, force, self._com[link + 1], frame, cid)
-        self._step(cid)
-        self._steps += 1
-        self._read_state()
-        dt, vmax, tau = w.physics_dt, r.max_speed, r.peak_torque
-        self._motor = [motor_step(m, c, o, dt, k, vmax, tau) for m, c, o in zip(self._motor, self._cmd, self._output)]
+        self._motor, self._output, self._links, self._com, self._vel = motor, output, links, com, vel
 
     # ---- ground truth for the trial runner (motion capture) and tests --------------
     def marker_positions(self) -> np.ndarray:
         """World (x, y) of the marker over each joint axis, shape (n_modules, 2)."""
-        return np.array([link[4][:2] for link in self._links])
+        return np.array([x for link in self._links for x in link[4][:2]]).reshape(-1, 2)
 
     def piece_positions(self) -> np.ndarray:
         """World (x, y, z) of every rigid piece's centre of mass, head first, shape (n+1, 3)."""

@@ -123,6 +123,29 @@ def test_motor_speed_limit_holds_in_the_world():
         assert np.max(np.abs(w.motor - before)) <= EXACT.max_speed * 0.1 + 1e-9
 
 
+def test_the_world_moves_each_motor_exactly_as_sea_motor_step():
+    """The world's inlined per-step motor update is sea.motor_step to the bit, in all three
+    regimes: slewing at the speed limit, reaching the command, held at peak torque."""
+    from sim_world.sea import motor_step
+
+    regimes = set()
+    with _world() as w:
+        w.set_disturbance(4, (0.0, -60.0, 0.0))  # drives joints near the head beyond peak torque
+        for i in range(600):
+            if i % 150 == 0:
+                w.write_motor_commands(_serpenoid(w.t) * (2.0 if i % 300 else 0.01))
+            before, command = list(w._motor), list(w._cmd)
+            w.substep()
+            expected = [motor_step(m, c, o, WorldParams().physics_dt, EXACT.k_spring, EXACT.max_speed,
+                                   EXACT.peak_torque) for m, c, o in zip(before, command, w._output)]
+            assert w._motor == expected  # floats compared exactly
+            for m, c, o, new in zip(before, command, w._output, expected):
+                regimes.add("torque" if abs(EXACT.k_spring * (new - o)) >= EXACT.peak_torque * (1 - 1e-12)
+                            else "speed" if abs(new - m) >= EXACT.max_speed * WorldParams().physics_dt * (1 - 1e-12)
+                            else "reached")
+    assert regimes == {"torque", "speed", "reached"}
+
+
 def _oscillation(dt: float) -> float:
     """Undamped free vibration (no friction, no torque cap) from small random spring
     deflections: the largest deflection in 1 s over the largest at the start."""
