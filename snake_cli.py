@@ -17,6 +17,7 @@ COMMANDS = {
     "head": "head_planner.process:main",
     "world": "sim_world.process:main",
     "launch": "deploy.launch:launch_main",
+    "faults": "deploy.faults:main",
 }
 BENCHES = {
     "controller": "head_planner.bench:main",

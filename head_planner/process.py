@@ -13,6 +13,17 @@ this file only decides when to run it and with which torques:
   younger than ``--feedback-timeout``, else NaN (no shape force).
 
 HeadStatus goes out at about 10 Hz (alive modules, degraded, windows, rejections).
+
+Faults (issue 6, realtime): a module leaves the shape force (NaN torque) as
+soon as its token is gone or its newest feedback is older than
+``--feedback-timeout``, judged from the sender's stamp (a backlog read after
+a freeze is old, not fresh); it rejoins after ``--rejoin-after`` s of unbroken
+fresh feedback. ``--standby`` starts a standby head: it follows the highest
+epoch's broadcasts and, when that head's token vanishes or its broadcast is
+older than ``--takeover-after``, takes over from the last state it heard
+(dead-reckoned to now, head_planner.shape_state.advance_state) with the next
+epoch. A head that hears a higher epoch than its own steps down and follows.
+Every such change is an ``EVENT`` line in the log.
 """
 from __future__ import annotations
 
@@ -31,20 +42,22 @@ from head_planner.controller import controller_params
 from head_planner.cpg import CentralFeedback, central_feedback_step, nominal_offset, uniform_spacing
 from head_planner.head import head_step
 from head_planner.params import CPGParams, ShapeParams
-from head_planner.shape_state import ShapeState, initial_shape_state
+from head_planner.shape_state import ShapeState, advance_state, initial_shape_state
 from head_planner.windows import windows_on_body
 from transport import keys, messages
 from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, HeadStatus, ModuleFeedback
 from transport.rejections import RejectionCounter
-from transport.runtime import FixedRate, StopFlag, setup_logging
+from transport.runtime import FixedRate, StopFlag, log_event, setup_logging
 from transport.schema import encode
+from transport.staleness import Baselines, Staleness
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
     declare_control_publisher, declare_status_publisher, open_session
 
-FEEDBACK, CLOCK = "feedback", "clock"
+FEEDBACK, CLOCK, SHAPE = "feedback", "clock", "shape"
 STATUS_PERIOD = 0.1  # s
+TOKEN_WITNESS_AGE = 0.5  # s: a standby trusts a vanished head token only if it heard the modules this recently
 
 
 # -- pure head logic ----------------------------------------------------------------
@@ -126,17 +139,28 @@ def n_windows(state: HeadState) -> int:
 class HeadProcess:
     def __init__(self, session, spec: HeadSpec, args, log: logging.Logger):
         self.spec, self.args, self.log = spec, args, log
+        self.session = session
         self.robot, self.sender, self.epoch = args.robot, args.id, args.epoch
+        self.active = not getattr(args, "standby", False)
         self.counter = RejectionCounter()
         self.inbox = Inbox(session)
         # Only the active joints' feedback (each received message costs ~0.2 ms of CPU here);
         # pitch modules are known alive by their tokens. The clock only until the first tick.
-        for m in spec.active:
-            self.inbox.subscribe(keys.module_feedback(self.robot, m), FEEDBACK)
-        self.inbox.subscribe(keys.world_clock(self.robot), CLOCK)
+        # A standby reads no feedback until it takes over (CPU), only the broadcasts it follows.
+        self.subscribe_feedback(witnesses_only=not self.active)
+        if args.mode == "lockstep":
+            self.inbox.subscribe(keys.world_clock(self.robot), CLOCK)
+        else:  # other heads' broadcasts: follow one (standby) or step down before a higher epoch
+            self.inbox.subscribe(keys.head_shape(self.robot), SHAPE, remote_only=True)
         self.feedback_decoder = Decoder(self.robot, ModuleFeedback, counter=self.counter)
         self.clock_decoder = Decoder(self.robot, ClockTick, counter=self.counter)
-        self.watcher = LivelinessWatcher(session, self.robot, "module")
+        self.shape_decoder = Decoder(self.robot, messages.ShapeState, counter=self.counter)
+        self.watcher = LivelinessWatcher(session, self.robot)  # modules and the other heads
+        self.delays = Baselines()
+        self.freshness: dict[int, Staleness] = {}  # active module -> freshness of its feedback
+        self.used: frozenset[int] = frozenset()  # active modules whose torque is in the shape force
+        self.leader: tuple | None = None  # (msg, effective arrival) newest broadcast of the highest other epoch
+        self.top_epoch = -1  # highest epoch heard from another head
         self.shape_pub = declare_control_publisher(session, keys.head_shape(self.robot))
         self.status_pub = declare_status_publisher(session, keys.head_status(self.robot))
         self.seq = {"shape": 0, "status": 0}
@@ -145,15 +169,48 @@ class HeadProcess:
         self.state: HeadState | None = None
         self.last_broadcast: messages.ShapeState | None = None
         self.next_status = 0.0
-        self.token = declare_alive(session, self.robot, "head", self.sender)
+        self.token = declare_alive(session, self.robot, "head" if self.active else "standby", self.sender)
+
+    def witnesses(self) -> tuple[int, ...]:
+        """The few modules a standby listens to: proof that it still reaches the robot."""
+        a = self.spec.active
+        return tuple(sorted({a[0], a[len(a) // 2], a[-1]}))
+
+    def subscribe_feedback(self, witnesses_only: bool = False) -> None:
+        self.inbox.unsubscribe(FEEDBACK)
+        for m in (self.witnesses() if witnesses_only else self.spec.active):
+            self.inbox.subscribe(keys.module_feedback(self.robot, m), FEEDBACK)
+
+    def set_role(self, active: bool) -> None:
+        """Become the active head or a standby: swap the liveliness token, feedback only when active."""
+        self.token.undeclare()
+        self.active = active
+        self.token = declare_alive(self.session, self.robot, "head" if active else "standby", self.sender)
+        self.subscribe_feedback(witnesses_only=not active)
+
+    def on_presence(self, changes, now: float) -> None:
+        """A module whose token reappears restarted: forget its sequence numbers and delay baseline."""
+        for p in changes:
+            if p.role == "module" and p.alive:
+                self.feedback_decoder.forget(keys.module_feedback(self.robot, int(p.ident)))
+                self.delays.forget(("module", int(p.ident)))
+            if p.role == "module" and p.ident.isdigit() and int(p.ident) < self.spec.n_modules:
+                log_event(self.log, "module_token", now, index=int(p.ident), alive=p.alive)
+            elif p.role in ("head", "standby") and p.ident != self.sender:
+                log_event(self.log, "head_token", now, role=p.role, sender=p.ident, alive=p.alive)
 
     def collect(self, timeout: float) -> list[ModuleFeedback]:
         """Wait up to ``timeout`` s for input, then decode all that waits; returns the new feedback."""
         first = self.inbox.get(timeout)
         now = time.monotonic()
-        self.watcher.poll(now)
+        self.on_presence(self.watcher.poll(now), now)
         got = []
         for d in ([first] if first is not None else []) + self.inbox.drain():
+            if d.tag == SHAPE:
+                msg = self.shape_decoder.decode(d.raw, now)
+                if msg is not None and msg.sender != self.sender:
+                    self.hear_head(msg, now)
+                continue
             if d.tag == CLOCK:
                 msg = self.clock_decoder.decode(d.raw, now)
                 if msg is not None and (self.clock is None or msg.tick >= self.clock.tick):
@@ -161,9 +218,90 @@ class HeadProcess:
                 continue
             msg = self.feedback_decoder.decode(d.raw, now)
             if msg is not None and msg.index < self.spec.n_modules:
-                self.last_feedback[msg.index] = (msg, now)
+                at = self.delays.arrival(("module", msg.index), msg.stamp, now)
+                self.last_feedback[msg.index] = (msg, at)
+                fresh = self.freshness.get(msg.index) or Staleness(self.args.feedback_timeout, self.args.rejoin_after)
+                self.freshness[msg.index] = fresh.seen(at)
                 got.append(msg)
         return got
+
+    def hear_head(self, msg: messages.ShapeState, now: float) -> None:
+        """Another head's broadcast: keep the newest of the highest epoch."""
+        at = self.delays.arrival(("head", msg.sender, msg.epoch), msg.stamp, now)
+        if msg.epoch > self.top_epoch:
+            self.top_epoch = msg.epoch
+            log_event(self.log, "heard_epoch", now, epoch=msg.epoch, sender=msg.sender, own=self.epoch,
+                      active=self.active)
+            self.leader = None
+        if msg.epoch == self.top_epoch and (self.leader is None or at >= self.leader[1]):
+            self.leader = (msg, at)
+
+    def in_force(self, now: float) -> frozenset[int]:
+        """Active modules whose torque enters the shape force now: token present, feedback fresh."""
+        gone = self.gone()
+        return frozenset(m for m in self.spec.active
+                         if m not in gone and m in self.freshness and self.freshness[m].is_fresh(now))
+
+    def track(self, now: float) -> frozenset[int]:
+        """in_force, logging every module that leaves (with why) or rejoins."""
+        used = self.in_force(now)
+        gone = self.gone()
+        for m in sorted(self.used - used):
+            age = self.freshness[m].age(now) if m in self.freshness else None
+            log_event(self.log, "module_dropped", now, index=m, reason="token" if m in gone else "age",
+                      age=age)
+        for m in sorted(used - self.used):
+            log_event(self.log, "module_rejoined", now, index=m)
+        self.used = used
+        return used
+
+    def takeover_reason(self, now: float) -> str | None:
+        """Why a standby should take over now, or None.
+
+        The followed head's token is gone, or its broadcast is older than
+        ``--takeover-after`` while most witness modules' feedback is fresh:
+        a standby that hears neither the head nor the modules is the one cut
+        off, and must not start a rival head in its island (split brain).
+        """
+        if self.leader is None:
+            return None
+        msg, at = self.leader
+        limit = self.args.takeover_after
+
+        def reaches_robot(within: float) -> bool:
+            fresh = sum(1 for m in self.witnesses() if m in self.last_feedback
+                        and now - self.last_feedback[m][1] <= within)
+            return 2 * fresh > len(self.witnesses())
+
+        presence = self.watcher.presence("head", msg.sender)
+        # a token goes with the lease (>= 1 s) when we are the one cut off: by then our witnesses are older
+        if presence is not None and not presence.alive and reaches_robot(TOKEN_WITNESS_AGE):
+            return "token"
+        if now - at > limit and reaches_robot(limit):
+            return "age"
+        return None
+
+    def take_over(self, reason: str, now: float) -> None:
+        """Continue from the last state heard, dead-reckoned to now, with the next epoch."""
+        msg, at = self.leader
+        t = msg.t + (now - at)
+        if msg.basis == "cpg":
+            self.state = HeadState(t, central=wire.central_feedback(msg))
+        else:
+            self.state = HeadState(t, shape=advance_state(wire.shape_state(msg), self.spec.params, t))
+        old = self.epoch
+        self.epoch = max(self.epoch, self.top_epoch) + 1
+        self.set_role(True)
+        self.freshness.clear()
+        self.used = frozenset()
+        log_event(self.log, "takeover", now, epoch=self.epoch, previous_epoch=old, sender=self.sender,
+                  followed=msg.sender, followed_epoch=msg.epoch, reason=reason, shape_age=now - at)
+
+    def step_down(self, now: float) -> None:
+        msg = self.leader[0]
+        log_event(self.log, "step_down", now, epoch=self.epoch, higher_epoch=msg.epoch, by=msg.sender)
+        self.set_role(False)
+        self.used = frozenset()
 
     def broadcast(self, tick: int, now: float) -> None:
         self.seq["shape"] += 1
@@ -180,24 +318,30 @@ class HeadProcess:
 
     def gone(self) -> frozenset[int]:
         """Modules whose token was seen and is gone now."""
-        return frozenset(int(p.ident) for p in self.watcher.table.values() if not p.alive)
+        return frozenset(int(p.ident) for p in self.watcher.table.values()
+                         if p.role == "module" and not p.alive and p.ident.isdigit())
 
     def status(self, now: float, fresh_within: float) -> None:
-        if now < self.next_status or self.state is None:
+        if now < self.next_status or (self.state is None and self.active):
             return
         self.next_status = now + STATUS_PERIOD
         live = set(self.watcher.alive_modules())
         active = set(self.spec.active)
-        alive = tuple(sorted(i for i in live if i < self.spec.n_modules and (
-            i not in active or (i in self.last_feedback and now - self.last_feedback[i][1] <= fresh_within))))
+        if self.args.mode == "realtime":
+            alive = tuple(sorted(i for i in live if i < self.spec.n_modules and (
+                i not in active or i in self.used or not self.active)))
+        else:
+            alive = tuple(sorted(i for i in live if i < self.spec.n_modules and (
+                i not in active or (i in self.last_feedback and now - self.last_feedback[i][1] <= fresh_within))))
         rejected = dict(self.counter.by_reason())
         if self.inbox.overflow:
             rejected["overflow"] = self.inbox.overflow
         self.seq["status"] += 1
         self.status_pub.put(encode(HeadStatus(
-            robot=self.robot, sender=self.sender, epoch=self.epoch, active=True, stamp=now,
-            seq=self.seq["status"], t=self.state.t, alive=alive, degraded=len(alive) < self.spec.n_modules,
-            n_windows=n_windows(self.state), rejected=rejected)))
+            robot=self.robot, sender=self.sender, epoch=self.epoch, active=self.active, stamp=now,
+            seq=self.seq["status"], t=self.state.t if self.state is not None else 0.0, alive=alive,
+            degraded=len(alive) < self.spec.n_modules,
+            n_windows=n_windows(self.state) if self.state is not None else 0, rejected=rejected)))
 
     def close(self) -> None:
         self.inbox.close()
@@ -253,24 +397,40 @@ def run_lockstep(h: HeadProcess, stop: StopFlag) -> None:
 
 
 def run_realtime(h: HeadProcess, stop: StopFlag) -> None:
-    """Fixed rate; the newest fresh feedback of each module, NaN for the rest."""
-    spec, args = h.spec, h.args
+    """Fixed rate. Active: the fresh feedback of each module (NaN for the rest), step, broadcast.
+
+    Standby: follow the highest epoch's broadcasts; take over when its head dies or falls silent.
+    Either: step down on hearing a higher epoch than one's own.
+    """
+    spec = h.spec
     clock = FixedRate(spec.dt)
-    h.state = initial_state(spec, 0.0)
+    if h.active:
+        h.state = initial_state(spec, 0.0)
     while not stop:
-        clock.wait(stop)
+        late = clock.wait(stop)
         if stop:
             break
         now = time.monotonic()
-        if h.last_broadcast is not None:
-            h.collect(0.0)
-            gone = h.gone()
-            fresh = {i: fb for i, (fb, at) in h.last_feedback.items()
-                     if now - at <= args.feedback_timeout and i not in gone}
+        if late > 0.25:
+            log_event(h.log, "resumed", now, gap=late)
+        h.collect(0.0)
+        now = time.monotonic()
+        if h.active and h.top_epoch > h.epoch:
+            h.step_down(now)
+        if not h.active:
+            # after our own stall, what the others sent may still be on its way: judge next tick
+            reason = h.takeover_reason(now) if late < 2 * spec.dt else None
+            if reason is None:
+                h.status(now, h.args.feedback_timeout)
+                continue
+            h.take_over(reason, now)
+        elif h.last_broadcast is not None:
+            fresh = {i: h.last_feedback[i][0] for i in h.track(now)}
             torques, angles = joint_inputs(spec, fresh)
             h.state = step(spec, h.state, torques, angles, h.state.t, spec.dt)
         h.broadcast(0, now)
-        h.status(now, args.feedback_timeout)
+        h.status(now, h.args.feedback_timeout)
+    h.missed_ticks = clock.missed
 
 
 def parser() -> argparse.ArgumentParser:
@@ -280,6 +440,12 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--id", default="head", help="this head's process id (liveliness, ShapeState.sender)")
     ap.add_argument("--feedback-timeout", type=positive, default=0.05,
                     help="realtime: feedback older than this (s) leaves the shape force")
+    ap.add_argument("--rejoin-after", type=positive, default=0.05,
+                    help="realtime: a module rejoins the shape force after this long (s) of fresh feedback")
+    ap.add_argument("--standby", action="store_true",
+                    help="realtime: start as a standby head, follow the active one, take over when it dies")
+    ap.add_argument("--takeover-after", type=positive, default=0.15,
+                    help="standby: take over when the followed head's broadcast is older than this (s)")
     add_config_arguments(ap, mode_flag="--zenoh-mode")
     return ap
 
@@ -290,6 +456,8 @@ def main(argv: list[str] | None = None) -> int:
         if not 0 <= args.epoch < 2**64:
             raise ValueError(f"--epoch must be 0..2^64-1, got {args.epoch}")
         keys.alive(args.robot, "head", args.id)
+        if args.standby and args.mode != "realtime":
+            raise ValueError("--standby needs --mode realtime (lockstep has one head)")
         spec = make_head_spec(args.controller, args.modules, args.overrides, args.initial_phase, args.rate)
         conf = config_from_args(args)
     except (ValueError, ConfigError, keys.BadKey) as err:
@@ -300,13 +468,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with open_session(conf) as session:
             h = HeadProcess(session, spec, args, log)
-            log.info("up: robot %s, %s, %s at %.0f Hz, epoch %d", args.robot, args.controller, args.mode,
-                     args.rate, args.epoch)
+            log.info("up: robot %s, %s, %s at %.0f Hz, epoch %d%s", args.robot, args.controller, args.mode,
+                     args.rate, args.epoch, ", standby" if args.standby else "")
+            log_event(log, "up", sender=args.id, epoch=args.epoch, active=h.active)
             try:
                 (run_lockstep if args.mode == "lockstep" else run_realtime)(h, stop)
             finally:
                 h.close()
                 log.info("stopped; rejected %s", h.counter.by_reason() or "nothing")
+                log_event(log, "stopped", sender=args.id, epoch=h.epoch, active=h.active,
+                          rejected=h.counter.by_reason(), overflow=h.inbox.overflow,
+                          missed_ticks=getattr(h, "missed_ticks", 0))
     except ConfigError as err:
         print(f"snake head: error: {err}", file=sys.stderr)
         return 2

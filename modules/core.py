@@ -18,7 +18,7 @@ from head_planner.cpg import (
 )
 from head_planner.module_side import cpg_joint_update, joint_setpoint
 from head_planner.params import CPGParams, ShapeParams
-from modules.policy import HOLDING, OK, Deadlines, hold_angle, module_status
+from modules.policy import HOLDING, OK, STOP_MODES, Deadlines, command_mode, hold_angle, module_status
 from modules.sea import SeaParams, clamp_to_joint_range, sea_external_torque
 from transport import messages
 
@@ -40,6 +40,7 @@ class ModuleSpec:
     dt: float
     sea: SeaParams = SeaParams()
     deadlines: Deadlines = Deadlines()
+    stop_mode: str = "hold"  # safe stop: hold the latched angle, or limp
 
     @property
     def is_active(self) -> bool:
@@ -52,7 +53,7 @@ class ModuleSpec:
 
 def make_spec(index: int, n_modules: int, controller: str, overrides: dict | None = None,
               initial_phase: float = 0.0, rate: float = 200.0, sea: SeaParams = SeaParams(),
-              deadlines: Deadlines = Deadlines()) -> ModuleSpec:
+              deadlines: Deadlines = Deadlines(), stop_mode: str = "hold") -> ModuleSpec:
     """The spec of module ``index``; raises ValueError for an index, controller or override that cannot be."""
     if not 2 <= n_modules <= MAX_MODULES:
         raise ValueError(f"--modules must be 2..{MAX_MODULES}, got {n_modules}")
@@ -60,16 +61,21 @@ def make_spec(index: int, n_modules: int, controller: str, overrides: dict | Non
         raise ValueError(f"module index {index} does not exist on a robot of {n_modules} modules (0..{n_modules - 1})")
     if not (rate > 0 and math.isfinite(rate)):
         raise ValueError(f"--rate must be a positive number of Hz, got {rate}")
+    if stop_mode not in STOP_MODES:
+        raise ValueError(f"safe stop must be one of {STOP_MODES}, got {stop_mode!r}")
+    if not (0 < deadlines.shape_late <= deadlines.shape_grace and deadlines.encoder_timeout > 0):
+        raise ValueError(f"deadlines must be positive with shape_late <= shape_grace, got {deadlines}")
     params = controller_params(controller, overrides, initial_phase)  # validates even for pitch modules
     s = float(joint_arc_lengths(n_modules)[index])
     if index % 2:
-        return ModuleSpec(index, n_modules, controller, None, s, None, None, None, 1.0 / rate, sea, deadlines)
+        return ModuleSpec(index, n_modules, controller, None, s, None, None, None, 1.0 / rate, sea, deadlines,
+                          stop_mode)
     position = index // 2
     n_active = len(active_joint_arc_lengths(n_modules))
     previous = index - 2 if position > 0 else None
     following = index + 2 if position + 1 < n_active else None
     return ModuleSpec(index, n_modules, controller, params, s, position, previous, following,
-                      1.0 / rate, sea, deadlines)
+                      1.0 / rate, sea, deadlines, stop_mode)
 
 
 @dataclass(frozen=True)
@@ -100,7 +106,7 @@ class State:
 @dataclass(frozen=True)
 class Outputs:
     motor_angle: float  # command, rad, within the joint range
-    mode: str  # position | hold
+    mode: str  # position | hold | limp
     setpoint: float  # the controller's setpoint (the hold angle when holding)
     torque: float  # tau_ext, N*m
     status: str
@@ -129,7 +135,9 @@ def update(spec: ModuleSpec, state: State, inputs: Inputs) -> tuple[State, Outpu
     hold = hold_angle(status, state.status, state.hold, inputs.output, state.last_command)
     neighbor = None
     if status in HOLDING:
-        setpoint, mode = hold, "hold"
+        mode = command_mode(status, spec.stop_mode)
+        # limp: no torque, the motor follows the joint (its angle is the command, clamped below)
+        setpoint = inputs.output if mode == "limp" and status != "stale_encoders" else hold
     elif not spec.is_active:
         setpoint, mode = 0.0, "position"  # pitch joints stay straight in planar gaits
     elif spec.is_cpg:

@@ -16,6 +16,7 @@ from transport.inbox import Delivery, Inbox
 from transport.messages import EncoderReading, MotorCommand
 from transport.schema import INCONSISTENT, encode
 from transport.session import Decoder, declare_control_publisher
+from transport.staleness import DelayBaseline
 
 ENCODERS = "encoders"
 
@@ -29,6 +30,7 @@ class Reading:
     t: float
     tick: int
     received: float  # local monotonic time of arrival
+    fresh_at: float | None = None  # when it would have arrived on time (DelayBaseline); its age is now - fresh_at
 
 
 class Hardware(Protocol):
@@ -48,6 +50,7 @@ class SimulatedHardware:
         self._newest: Reading | None = None
         self._fresh = False
         self._seq = 0
+        self._delay = DelayBaseline()
         self._pub = declare_control_publisher(session, keys.module_command(robot, index))
         inbox.subscribe(keys.world_encoders(robot), ENCODERS)
 
@@ -64,7 +67,9 @@ class SimulatedHardware:
             return False  # an old frame (resent or reordered)
         if self._newest is not None and msg.tick == self._newest.tick:
             return False  # the world resent the frame of a tick already read
-        self._newest = Reading(msg.motor_angle[self.index], msg.output_angle[self.index], msg.t, msg.tick, now)
+        self._delay = self._delay.seen(msg.stamp, now)
+        self._newest = Reading(msg.motor_angle[self.index], msg.output_angle[self.index], msg.t, msg.tick, now,
+                               self._delay.effective_arrival(msg.stamp, now))
         self._fresh = True
         return True
 

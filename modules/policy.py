@@ -3,8 +3,8 @@
 Shape state late: dead-reckon the travelling wave (the module-side function
 advances it from the state's own time) for ``shape_grace`` seconds, then
 safe-stop. Encoders late: safe-stop at once (no measurement, no control).
-A safe stop holds the angle latched when it began. Issue 6 hardens this
-(limp option, configurable per deployment); the rules stay here.
+A safe stop holds the angle latched when it began, or goes limp (no torque:
+the joint follows the environment), as the deployment chooses (``STOP_MODES``).
 """
 from __future__ import annotations
 
@@ -14,6 +14,9 @@ from dataclasses import dataclass
 OK, DEAD_RECKONING, SAFE_STOP, STALE_ENCODERS, STARTING = (
     "ok", "dead_reckoning", "safe_stop", "stale_encoders", "starting")
 HOLDING = frozenset({SAFE_STOP, STALE_ENCODERS, STARTING})
+#: what a safe stop does: hold the latched angle, or go limp (starting always holds)
+STOP_MODES = ("hold", "limp")
+STOPPED = frozenset({SAFE_STOP, STALE_ENCODERS})
 
 
 @dataclass(frozen=True)
@@ -54,3 +57,10 @@ def hold_angle(status: str, previous_status: str, latched: float | None, output_
     if status != STALE_ENCODERS and output_angle is not None:
         return output_angle
     return last_command
+
+
+def command_mode(status: str, stop_mode: str) -> str:
+    """The motor mode for a status: position while controlling, else hold, or limp in a safe stop."""
+    if status not in HOLDING:
+        return "position"
+    return "limp" if stop_mode == "limp" and status in STOPPED else "hold"

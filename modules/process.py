@@ -10,7 +10,17 @@ writes the command and feedback. Two waiting policies around the same update:
   ``--input-timeout`` without the missing ones (then the policy dead-reckons
   or holds). While waiting, the last outputs are re-sent every ``--resend`` s,
   so a message lost at start-up cannot stall the run.
-- realtime: a fixed-rate loop on the wall clock with the newest inputs.
+- realtime: a fixed-rate loop on the wall clock with the newest inputs. An
+  input's age is judged from its sender's stamp (transport.staleness.DelayBaseline),
+  not from when it was read, so a module resumed after SIGSTOP, or one whose
+  link delivers a backlog, never acts on the seconds-old samples it reads
+  first: they count as stale (dead reckoning, safe stop) until fresh ones come.
+
+Faults (issue 6): the head's broadcast late -> dead reckoning for
+``--shape-grace`` s, then a safe stop that holds or goes limp (``--safe-stop``);
+encoders older than ``--encoder-timeout`` -> safe stop at once. Only the
+highest head epoch seen is obeyed. Status changes, epoch changes, a resume
+after a freeze and the rejection counts go to the log as ``EVENT`` lines.
 
 Imports no PyBullet and no plotting (tests check sys.modules).
 """
@@ -23,21 +33,24 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 
-from deploy.args import add_run_arguments
+from deploy.args import add_run_arguments, positive
 from head_planner.cpg import NeighborPhase as CoreNeighbor
 from modules import core
+from modules.policy import STOP_MODES, Deadlines
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
 from transport import keys
 from transport.inbox import Delivery, Inbox
 from transport.liveliness import declare_alive
 from transport.messages import TORQUE_LIMIT, TWO_PI, ModuleFeedback, NeighborPhase, ShapeState
 from transport.rejections import RejectionCounter
-from transport.runtime import FixedRate, RateMeter, StopFlag, setup_logging
+from transport.runtime import FixedRate, RateMeter, StopFlag, log_event, setup_logging
 from transport.schema import INCONSISTENT, encode
+from transport.staleness import Baselines
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
     declare_control_publisher, open_session
 
 SHAPE, NEIGHBOR = "shape", "neighbor"
+RESUME_GAP = 0.25  # s: a realtime loop tick this late means the process was frozen or starved
 _KEEP_TICKS = 8
 
 
@@ -52,17 +65,21 @@ class Received:
     newest_neighbor: dict = field(default_factory=dict)  # module index -> (msg, arrival)
     old_epoch: int = 0  # states ignored because a higher epoch was seen
 
-    def add_shape(self, msg: ShapeState, now: float) -> None:
+    def add_shape(self, msg: ShapeState, now: float) -> str | None:
+        """Keep a state of the highest epoch; "old_epoch" if ignored, "new_epoch" if it raised the epoch."""
         if msg.epoch < self.epoch:
             self.old_epoch += 1
-            return
+            return "old_epoch"
+        changed = None
         if msg.epoch > self.epoch:
             self.epoch, self.shapes, self.newest_shape = msg.epoch, {}, None
+            changed = "new_epoch"
         self.shapes[msg.tick] = (msg, now)
         if len(self.shapes) > _KEEP_TICKS:
             del self.shapes[min(self.shapes)]
         if self.newest_shape is None or msg.tick >= self.newest_shape[0].tick:
             self.newest_shape = (msg, now)  # newest tick (lockstep), newest arrival (realtime: tick 0)
+        return changed
 
     def add_neighbor(self, msg: NeighborPhase, now: float) -> None:
         by_tick = self.neighbors.setdefault(msg.index, {})
@@ -95,6 +112,9 @@ class ModuleProcess:
         self.seq = {"feedback": 0, "neighbor": 0}
         self.last_sent: list = []  # the last tick's outputs, for re-sending
         self.logged_status = "starting"
+        self.delays = Baselines()  # per sender: how late each message came (realtime ages)
+        self.ignored_heads: set = set()  # (sender, epoch) of lower epochs already logged
+        self.first_feedback = True
         self.feedback_pub = declare_control_publisher(session, keys.module_feedback(robot, spec.index))
         self.neighbor_pub = declare_control_publisher(session, keys.module_neighbor(robot, spec.index)) \
             if spec.is_cpg else None
@@ -115,11 +135,17 @@ class ModuleProcess:
             if msg is not None and (msg.basis == "cpg") != self.spec.is_cpg:
                 self.counter.reject(d.raw.key, INCONSISTENT, now, f"basis {msg.basis!r} for {self.spec.controller}")
             elif msg is not None:
-                self.rx.add_shape(msg, now)
+                what = self.rx.add_shape(msg, self.delays.arrival(("head", msg.sender, msg.epoch), msg.stamp, now))
+                if what == "new_epoch":
+                    log_event(self.log, "epoch", now, index=self.spec.index, epoch=msg.epoch, sender=msg.sender)
+                elif what == "old_epoch" and (msg.sender, msg.epoch) not in self.ignored_heads:
+                    self.ignored_heads.add((msg.sender, msg.epoch))
+                    log_event(self.log, "ignored_epoch", now, index=self.spec.index, epoch=msg.epoch,
+                              sender=msg.sender, obeying=self.rx.epoch)
         elif d.tag == NEIGHBOR:
             msg = self.neighbor_decoder.decode(d.raw, now)
             if msg is not None:
-                self.rx.add_neighbor(msg, now)
+                self.rx.add_neighbor(msg, self.delays.arrival(("neighbor", msg.index), msg.stamp, now))
 
     # -- output -------------------------------------------------------------------
     def publish(self, reading, inputs: core.Inputs, out: core.Outputs, tick: int, now: float) -> None:
@@ -143,8 +169,14 @@ class ModuleProcess:
                                coupling_offset=out.neighbor.offset)
             self.neighbor_pub.put(encode(nb))
         self.last_sent = [(reading, out, tick, fb, nb)]
+        if self.first_feedback:
+            self.first_feedback = False
+            log_event(self.log, "first_feedback", now, index=self.spec.index)
         if out.status != self.logged_status:
-            self.log.info("status %s at t=%.3f s (tick %d)", out.status, t, tick)
+            self.log.info("status %s at t=%.3f s (tick %d)%s", out.status, t, tick,
+                          f", motor {out.mode}" if out.mode != "position" else "")
+            log_event(self.log, "status", now, index=self.spec.index, status=out.status, mode=out.mode,
+                      previous=self.logged_status, shape_epoch=fb.shape_epoch)
             self.logged_status = out.status
 
     def resend(self, now: float) -> None:
@@ -162,6 +194,10 @@ class ModuleProcess:
     def close(self) -> None:
         self.inbox.close()
         self.token.undeclare()
+
+
+def _missed(p: ModuleProcess) -> int:
+    return getattr(p, "missed_ticks", 0)
 
 
 def _clip(value: float, limit: float) -> float:
@@ -255,10 +291,12 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
     start = time.monotonic()
     neighbor_timeout = spec.deadlines.shape_grace
     while not stop:
-        clock.wait(stop)
+        late = clock.wait(stop)
         if stop:
             break
         now = time.monotonic()
+        if late > RESUME_GAP:  # frozen (SIGSTOP) or starved: what waits in the inbox is old
+            log_event(p.log, "resumed", now, index=spec.index, gap=late)
         for d in p.inbox.drain():
             p.dispatch(d, now)
         reading = p.hw.peek()
@@ -274,17 +312,29 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
             got = p.rx.newest_neighbor.get(m) if m is not None else None
             nbs.append(core_neighbor(got[0]) if got is not None and now - got[1] <= neighbor_timeout else None)
         inputs = core.Inputs(t=now - start, shape_t=shape_t, motor=reading.motor, output=reading.output,
-                             shape=shape, shape_age=shape_age, encoder_age=now - reading.received,
+                             shape=shape, shape_age=shape_age, encoder_age=now - reading.fresh_at,
                              previous=nbs[0], following=nbs[1])
         p.state, out = core.update(spec, p.state, inputs)
         p.rate.tick(now)
-        p.publish(reading, inputs, out, 0, now)
+        # the world tick of the reading used: the world refuses a position command made from old encoders
+        p.publish(reading, inputs, out, reading.tick, now)
+    p.missed_ticks = clock.missed
 
 
 # -- entry point ----------------------------------------------------------------------
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="snake module", description="One SEA module: encoders -> setpoint -> motor.")
     ap.add_argument("--index", type=int, required=True, help="module index, 0 at the head end")
+    d = Deadlines()
+    g = ap.add_argument_group("faults")
+    g.add_argument("--safe-stop", choices=STOP_MODES, default="hold",
+                   help="safe stop: hold the angle latched when it began, or go limp (default hold)")
+    g.add_argument("--shape-late", type=positive, default=d.shape_late,
+                   help=f"head broadcast older than this (s): dead-reckon the wave (default {d.shape_late})")
+    g.add_argument("--shape-grace", type=positive, default=d.shape_grace,
+                   help=f"dead-reckon this long (s), then safe-stop (default {d.shape_grace})")
+    g.add_argument("--encoder-timeout", type=positive, default=d.encoder_timeout,
+                   help=f"encoders older than this (s): safe stop (default {d.encoder_timeout})")
     add_run_arguments(ap)
     add_config_arguments(ap, mode_flag="--zenoh-mode")
     return ap
@@ -293,8 +343,9 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
+        deadlines = Deadlines(args.shape_late, args.shape_grace, args.encoder_timeout)
         spec = core.make_spec(args.index, args.modules, args.controller, args.overrides, args.initial_phase,
-                              args.rate)
+                              args.rate, deadlines=deadlines, stop_mode=args.safe_stop)
         conf = config_from_args(args)
     except (ValueError, ConfigError) as err:
         print(f"snake module: error: {err}", file=sys.stderr)
@@ -304,13 +355,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with open_session(conf) as session:
             p = ModuleProcess(session, spec, args.robot, args, log)
-            log.info("up: robot %s, %s, %s at %.0f Hz, %s joint", args.robot, args.controller, args.mode,
-                     args.rate, "active" if spec.is_active else "pitch")
+            log.info("up: robot %s, %s, %s at %.0f Hz, %s joint, safe stop %s", args.robot, args.controller,
+                     args.mode, args.rate, "active" if spec.is_active else "pitch", spec.stop_mode)
+            log_event(log, "up", index=spec.index)
             try:
                 (run_lockstep if args.mode == "lockstep" else run_realtime)(p, stop)
             finally:
                 p.close()
                 log.info("stopped; rejected %s", p.counter.by_reason() or "nothing")
+                log_event(log, "stopped", index=spec.index, rejected=p.counter.by_reason(),
+                          overflow=p.inbox.overflow, old_epoch=p.rx.old_epoch, missed_ticks=_missed(p),
+                          loop_rate_hz=p.rate.rate())
     except ConfigError as err:
         print(f"snake module: error: {err}", file=sys.stderr)
         return 2

@@ -9,7 +9,12 @@ command source differs:
   encoders are re-sent every ``--resend`` s while waiting), apply them, step.
   Tick 0 waits until the head and every module hold a liveliness token.
 - realtime: one tick per control period on the wall clock, the newest
-  command of each module.
+  command of each module. A position command made from encoders more than
+  ``STALE_COMMAND_S`` old (its ``tick`` is the reading's) is refused and counted,
+  as a motor driver refuses a stale setpoint; the largest |command| applied and
+  the modes applied are recorded (the fault harness checks every joint stayed
+  within its limits). ``--wait-for-all`` starts the clock only when every
+  process holds its token, as lockstep does.
 A module that stops sending keeps its motor at its last command, as a motor
 driver would. Progress goes to stdout as one JSON object per line (the
 launcher's status line); the result is the JSON `snake trial` writes.
@@ -31,12 +36,13 @@ from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, EncoderReading, MotorCommand
 from transport.rejections import RejectionCounter
-from transport.runtime import FixedRate, StopFlag, setup_logging
+from transport.runtime import FixedRate, StopFlag, log_event, setup_logging
 from transport.schema import encode
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
     declare_control_publisher, open_session
 
 PROGRESS_PERIOD = 0.5  # s of wall time between progress lines
+STALE_COMMAND_S = 0.25  # realtime: a position command from encoders older than this is refused
 
 
 class WorldLink:
@@ -138,12 +144,18 @@ class LockstepSource:
 class RealtimeSource:
     """One tick per control period on the wall clock; the newest command of each module."""
 
-    def __init__(self, link: WorldLink, stop: StopFlag, dt: float):
-        self.link, self.stop = link, stop
+    def __init__(self, link: WorldLink, stop: StopFlag, dt: float, log=None):
+        self.link, self.stop, self.log = link, stop, log
         self.clock = FixedRate(dt)
+        self.stale_ticks = max(1, int(round(STALE_COMMAND_S / dt)))
         self.command = np.zeros(link.n)
+        self.applied: dict[int, MotorCommand] = {}  # module -> the command in force
         self.waits: list[float] = []
         self.ages: list[float] = []  # s, age of the newest command of module 0 at each tick
+        self.stale: dict[int, int] = {}  # module -> position commands refused as stale
+        self._stale_logged: dict[int, float] = {}  # module -> when its last stale_command event went out
+        self.max_abs_command = 0.0  # rad, largest |command| applied
+        self.modes: dict[str, int] = {}  # commands applied, by mode
 
     def __call__(self, tick: int, enc):
         self.clock.wait(self.stop)
@@ -151,9 +163,19 @@ class RealtimeSource:
             return None
         now = time.monotonic()
         self.link.publish(tick, enc.t, enc.motor, enc.output, now)
-        self.link.collect(0.0)
-        for msg in self.link.newest.values():
+        for msg in self.link.collect(0.0):
+            if msg.mode == "position" and tick - msg.tick > self.stale_ticks:
+                self.stale[msg.index] = self.stale.get(msg.index, 0) + 1
+                if self.log is not None and now - self._stale_logged.get(msg.index, -1e9) > 0.5:
+                    self._stale_logged[msg.index] = now  # at most one line per module per 0.5 s
+                    log_event(self.log, "stale_command", now, index=msg.index, lag_ticks=tick - msg.tick,
+                              refused=self.stale[msg.index])
+                continue
+            self.applied[msg.index] = msg
+            self.modes[msg.mode] = self.modes.get(msg.mode, 0) + 1
+        for msg in self.applied.values():
             apply(self.command, msg, float(enc.output[msg.index]))
+            self.max_abs_command = max(self.max_abs_command, abs(float(self.command[msg.index])))
         if self.link.newest:
             self.ages.append(now - min(m.stamp for m in self.link.newest.values()))
         return self.command
@@ -231,6 +253,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-stop-on-escape", action="store_true", help="run the whole duration")
     ap.add_argument("--startup-timeout", type=positive, default=60.0,
                     help="lockstep: wait this long (s) for every process's token before tick 0")
+    ap.add_argument("--wait-for-all", action="store_true",
+                    help="realtime: start the clock when every process holds its token (as lockstep does)")
     ap.add_argument("--json", type=Path, default=None, help="write the trial result here (as `snake trial`)")
     ap.add_argument("--plot", type=Path, default=None, help="write a top-view PNG here")
     add_config_arguments(ap, mode_flag="--zenoh-mode")
@@ -261,10 +285,13 @@ def main(argv: list[str] | None = None) -> int:
                     return 1
                 source = LockstepSource(link, stop, args.input_timeout, args.resend)
             else:
-                source = RealtimeSource(link, stop, config.control_dt)
+                if args.wait_for_all and not wait_for_everyone(link, stop, args.startup_timeout, log):
+                    return 1
+                source = RealtimeSource(link, stop, config.control_dt, log)
             log.info("up: robot %s, seed %d, %s, %s, %d modules, %.0f s", args.robot, args.seed,
                      args.controller, args.mode, config.robot.n_modules, config.duration)
             wall0 = time.perf_counter()
+            log_event(log, "first_tick", mode=args.mode, seed=args.seed)
             result = run_loop(config, init, source, omega_t, wall0=wall0, on_tick=Progress(source, link, config.duration))
         finally:
             link.close()
@@ -272,7 +299,11 @@ def main(argv: list[str] | None = None) -> int:
     out["distributed"] = {"mode": args.mode, "rejected": dict(link.counter.by_reason()),
                           "stopped": bool(stop)}
     if isinstance(source, RealtimeSource):
-        out["distributed"]["missed_ticks"] = source.clock.missed
+        out["distributed"].update(missed_ticks=source.clock.missed, stale_commands=source.stale,
+                                  max_abs_command=source.max_abs_command, modes_applied=source.modes)
+    log_event(log, "stopped", rejected=out["distributed"]["rejected"],
+              **{k: out["distributed"][k] for k in ("missed_ticks", "stale_commands", "max_abs_command")
+                 if k in out["distributed"]})
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=1))

@@ -42,8 +42,11 @@ class Inbox:
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._subs: list = []  # (tag, subscriber)
 
-    def subscribe(self, key: str, tag: str) -> None:
-        """Deliver every sample of ``key`` (may be a wildcard) tagged ``tag``."""
+    def subscribe(self, key: str, tag: str, remote_only: bool = False) -> None:
+        """Deliver every sample of ``key`` (may be a wildcard) tagged ``tag``.
+
+        ``remote_only``: not this session's own publications (a head listening for other heads).
+        """
         put, size, cap, limit = self._queue.put, self._queue.qsize, self.capacity, self.max_bytes
 
         def on_sample(sample: zenoh.Sample) -> None:
@@ -55,7 +58,8 @@ class Inbox:
                 RawSample(str(sample.key_expr), sample.payload.to_bytes())
             put(Delivery(tag, raw))
 
-        self._subs.append((tag, self.session.declare_subscriber(key, on_sample)))
+        extra = {"allowed_origin": zenoh.Locality.REMOTE} if remote_only else {}
+        self._subs.append((tag, self.session.declare_subscriber(key, on_sample, **extra)))
 
     def unsubscribe(self, tag: str) -> None:
         """Stop the subscriptions of ``tag`` (an input needed only once costs nothing after)."""

@@ -61,7 +61,8 @@ def _seq() -> Any:
 
 
 def _tick() -> Any:
-    return f_uint64("world tick this refers to in lockstep; 0 in realtime")
+    return f_uint64("world tick this refers to in lockstep; realtime: the encoder tick a command or feedback "
+                    "was made from, 0 otherwise")
 
 
 def _time(doc: str) -> Any:

@@ -86,3 +86,37 @@ def setup_logging(name: str, verbose: bool = False) -> logging.Logger:
     logging.basicConfig(stream=sys.stderr, level=logging.DEBUG if verbose else logging.INFO,
                         format=f"%(asctime)s {name} %(levelname)s %(message)s", datefmt="%H:%M:%S")
     return logging.getLogger(name)
+
+
+#: Prefix of a structured event line in a process's log (the fault harness parses them).
+EVENT_PREFIX = "EVENT "
+
+
+def log_event(log: logging.Logger, what: str, now: float | None = None, **fields) -> dict:
+    """One machine-readable log line ``EVENT {"t": <monotonic s>, "event": what, ...}``.
+
+    ``t`` is ``time.monotonic()`` (one clock for every process on a machine, network
+    namespaces included), so a fault injector's record and a process's report compare
+    directly. Returns the event.
+    """
+    import json
+
+    event = {"t": time.monotonic() if now is None else now, "event": what, **fields}
+    log.info("%s%s", EVENT_PREFIX, json.dumps(event, sort_keys=True))
+    return event
+
+
+def parse_events(text: str) -> list[dict]:
+    """The events of a log, in order (lines that do not parse are skipped)."""
+    import json
+
+    out = []
+    for line in text.splitlines():
+        i = line.find(EVENT_PREFIX)
+        if i < 0:
+            continue
+        try:
+            out.append(json.loads(line[i + len(EVENT_PREFIX):]))
+        except ValueError:
+            continue
+    return out

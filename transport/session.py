@@ -17,6 +17,7 @@ ring channel 0.24 ms). Decoding happens on the caller's thread in
 from __future__ import annotations
 
 import contextlib
+import logging
 from dataclasses import dataclass, field
 from typing import Any, Iterator
 
@@ -54,7 +55,10 @@ def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
     try:
         yield session
     finally:
-        session.close()
+        try:
+            session.close()
+        except zenoh.ZError as exc:  # e.g. "close operation timed out" on a lossy link: nothing left to do
+            logging.getLogger("transport.session").warning("session close: %s", clean_zenoh_error(exc))
 
 
 def declare_control_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:

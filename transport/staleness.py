@@ -10,7 +10,7 @@ fresh data, so a flapping link does not flap the controller.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 
 @dataclass(frozen=True)
@@ -81,3 +81,57 @@ class SequenceGate:
 
     def reset(self) -> "SequenceGate":
         return replace(self, last_seq=None, last_time=None)
+
+
+@dataclass(frozen=True)
+class DelayBaseline:
+    """How late a message is, from its sender's ``stamp``, without synchronized clocks.
+
+    A message's arrival time says nothing about its age when it waited in a
+    socket buffer (a resumed process reads seconds-old samples in one burst; a
+    healed TCP link delivers its retransmission backlog). Its ``stamp`` does,
+    but on the sender's clock. So each sender's ``arrival - stamp`` is tracked
+    as a baseline, the smallest seen (one-way delay plus clock offset), allowed
+    to rise by ``drift`` s per s so that drifting clocks cannot make every
+    message look late. ``excess`` is how much later than that baseline a
+    message came; ``effective_arrival`` is when it would have arrived on time,
+    so ``now - effective_arrival`` is the input's true age. Pure: ``now`` is an
+    argument. One baseline per sender (a standby head has another clock).
+    """
+
+    drift: float = 1e-4
+    baseline: float | None = None
+    updated: float | None = None
+
+    def seen(self, stamp: float, now: float) -> "DelayBaseline":
+        sample = now - stamp
+        if self.baseline is None:
+            return replace(self, baseline=sample, updated=now)
+        allowed = self.baseline + self.drift * max(0.0, now - self.updated)
+        return replace(self, baseline=min(sample, allowed), updated=now)
+
+    def excess(self, stamp: float, now: float) -> float:
+        """Seconds later than the baseline (0 on time; call after :meth:`seen`)."""
+        if self.baseline is None:
+            return 0.0
+        return max(0.0, (now - stamp) - self.baseline)
+
+    def effective_arrival(self, stamp: float, now: float) -> float:
+        return now - self.excess(stamp, now)
+
+
+@dataclass
+class Baselines:
+    """DelayBaseline per sender key; ``arrival(key, stamp, now)`` updates and returns the effective arrival."""
+
+    drift: float = 1e-4
+    by_key: dict = field(default_factory=dict)
+
+    def arrival(self, key, stamp: float, now: float) -> float:
+        b = self.by_key.get(key) or DelayBaseline(self.drift)
+        b = b.seen(stamp, now)
+        self.by_key[key] = b
+        return b.effective_arrival(stamp, now)
+
+    def forget(self, key) -> None:
+        self.by_key.pop(key, None)

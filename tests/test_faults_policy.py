@@ -1,0 +1,94 @@
+"""The pure parts of fault handling: stamp-based ages, safe stop hold/limp, epochs, event lines."""
+import logging
+import math
+
+import pytest
+
+from modules import core
+from modules.policy import Deadlines, command_mode
+from modules.process import Received
+from transport.runtime import log_event, parse_events
+from transport.staleness import Baselines, DelayBaseline
+
+
+def test_delay_baseline_sees_a_backlog_as_old_and_tolerates_drift():
+    b = DelayBaseline()
+    for k in range(100):  # on time: sent at k*5 ms, arrives 0.3 ms later, sender clock 1000 s ahead
+        now = 0.005 * k
+        b = b.seen(1000.0 + now - 0.0003, now)
+        assert b.excess(1000.0 + now - 0.0003, now) == pytest.approx(0.0, abs=1e-12)
+    # a resumed reader drains messages sent 2 s ago: arrival says fresh, the stamp says 2 s late
+    now = 2.5
+    old_stamp = 1000.0 + 0.5 - 0.0003
+    b = b.seen(old_stamp, now)
+    assert b.excess(old_stamp, now) == pytest.approx(2.0, abs=1e-3)
+    assert now - b.effective_arrival(old_stamp, now) == pytest.approx(2.0, abs=1e-3)
+    # a clock running 50 ppm slow (inside the allowed drift) never looks late
+    c = DelayBaseline(drift=1e-4)
+    for k in range(2000):
+        now = 0.01 * k
+        stamp = now * (1 - 5e-5)
+        c = c.seen(stamp, now)
+    assert c.excess(stamp, now) < 1e-4
+
+
+def test_baselines_are_per_sender_and_forgettable():
+    bs = Baselines()
+    assert bs.arrival("a", 10.0, 1.0) == 1.0
+    assert bs.arrival("b", 500.0, 1.0) == 1.0  # another sender, another clock
+    assert bs.arrival("a", 10.0, 3.0) == pytest.approx(1.0, abs=1e-3)  # "a"'s old stamp: arrived on time at 1 s
+    bs.forget("a")
+    assert bs.arrival("a", 10.0, 3.0) == 3.0
+
+
+def spec(stop_mode):
+    return core.make_spec(0, 6, "amp-wave-phase", deadlines=Deadlines(0.0075, 0.25, 0.05), stop_mode=stop_mode)
+
+
+@pytest.mark.parametrize("stop_mode", ["hold", "limp"])
+def test_safe_stop_holds_or_goes_limp_and_never_commands_past_the_limit(stop_mode):
+    s = spec(stop_mode)
+    state = core.State()
+    # no shape state ever: starting (hold, whatever the stop mode)
+    inputs = core.Inputs(t=0.0, shape_t=0.0, motor=0.1, output=0.12, shape=None, shape_age=math.inf, encoder_age=0.0)
+    state, out = core.update(s, state, inputs)
+    assert (out.status, out.mode) == ("starting", "hold")
+    assert command_mode("safe_stop", stop_mode) == stop_mode
+    assert command_mode("stale_encoders", stop_mode) == stop_mode
+    assert command_mode("dead_reckoning", stop_mode) == "position"
+    # stale encoders at a joint pushed past its range: the command stays within the limit
+    state = core.State(status="ok", last_command=1.5)
+    inputs = core.Inputs(t=1.0, shape_t=1.0, motor=1.9, output=2.5, shape=None, shape_age=math.inf, encoder_age=1.0)
+    state, out = core.update(s, state, inputs)
+    assert out.status == "stale_encoders" and out.mode == stop_mode
+    assert abs(out.motor_angle) <= 1.57
+
+
+def test_bad_stop_mode_or_deadlines_are_refused():
+    with pytest.raises(ValueError):
+        spec("floppy")
+    with pytest.raises(ValueError):
+        core.make_spec(0, 6, "amp-wave-phase", deadlines=Deadlines(0.5, 0.25, 0.05))
+
+
+class Msg:
+    def __init__(self, epoch, tick=0, sender="h"):
+        self.epoch, self.tick, self.sender = epoch, tick, sender
+
+
+def test_modules_obey_only_the_highest_epoch():
+    rx = Received()
+    assert rx.add_shape(Msg(1), 0.0) == "new_epoch"
+    assert rx.add_shape(Msg(1), 0.1) is None
+    assert rx.add_shape(Msg(2, sender="standby"), 0.2) == "new_epoch"
+    assert rx.add_shape(Msg(1), 0.3) == "old_epoch"  # the old head, healed: ignored
+    assert rx.newest_shape[0].epoch == 2 and rx.old_epoch == 1
+
+
+def test_events_round_trip_through_a_log(caplog):
+    log = logging.getLogger("faults-test")
+    with caplog.at_level(logging.INFO, logger="faults-test"):
+        log_event(log, "takeover", 12.5, epoch=2)
+        log.info("an ordinary line")
+    events = parse_events(caplog.text)
+    assert events == [{"t": 12.5, "event": "takeover", "epoch": 2}]
