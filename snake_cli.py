@@ -17,6 +17,10 @@ COMMANDS = {
     "head": "head_planner.process:main",
     "world": "sim_world.process:main",
     "launch": "deploy.launch:launch_main",
+    "record": "deploy.record:main",
+    "replay": "deploy.replay:main",
+    "status": "deploy.status:main",
+    "plot": "deploy.plots:main",
     "faults": "deploy.faults:main",
 }
 BENCHES = {

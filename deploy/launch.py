@@ -216,11 +216,13 @@ class LaunchResult:
 
 def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None = None, hub: str | None = None,
            log_dir: Path | None = None, show_status: bool = True, on_progress=None,
-           graph: Graph | None = None, join: bool = False) -> LaunchResult:
+           graph: Graph | None = None, join: bool = False, record: Path | None = None) -> LaunchResult:
     """Run the graph to the world's end (or a stop signal); return the world's trial JSON.
 
     Serves the hub at ``hub`` (a free loopback port if None), or with ``join``
-    connects to a hub someone else serves (two robots on one hub).
+    connects to a hub someone else serves (two robots on one hub). ``record``: a
+    `snake record` node (deploy/record.py) is started first and waited for, so the file
+    holds the run from its first tick.
     """
     from transport.config import SessionSettings, build_config, free_tcp_endpoint
     from transport.runtime import StopFlag
@@ -243,6 +245,13 @@ def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None
     with open_session(conf) as session:
         view = StatusView(session, options.robot, options.modules)
         try:
+            if record is not None:
+                from deploy.record import recorder_node, wait_ready
+
+                sup.start(recorder_node(options, record))
+                if not wait_ready(session, options.robot, stop):
+                    print(f"snake launch: the recorder did not come up (log {log_dir / 'recorder.log'})",
+                          file=sys.stderr)
             for node in graph.nodes:
                 sup.start(node)
             world = sup.running["world"]
@@ -351,6 +360,8 @@ def add_launch_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser
     ap.add_argument("--hub", default=None, help="hub endpoint to serve (default: a free loopback port)")
     ap.add_argument("--join", action="store_true", help="connect to the hub at --hub instead of serving it")
     ap.add_argument("--log-dir", type=Path, default=None, help="one log file per node (default: a temp dir)")
+    ap.add_argument("--record", type=Path, default=None, metavar="FILE.mcap",
+                    help="record the run's key space to this MCAP file (`snake record` as one more node)")
     return ap
 
 
@@ -375,7 +386,8 @@ def launch_main(argv: list[str]) -> int:
     if args.join and not args.hub:
         print("snake launch: error: --join needs --hub ENDPOINT", file=sys.stderr)
         return 2
-    out = launch(options, args.json, args.plot, args.hub, args.log_dir, graph=graph, join=args.join)
+    out = launch(options, args.json, args.plot, args.hub, args.log_dir, graph=graph, join=args.join,
+                 record=args.record)
     if out.result is not None:
         r = out.result
         print(f"{r['controller']} seed {r['seed']} ({options.mode}, {options.modules} module processes): "
