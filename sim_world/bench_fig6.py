@@ -100,6 +100,7 @@ def summarize(results: list[dict], controllers: list[str], floor: float) -> list
             "controller": name, "trials": len(mine), "mean_cycles_per_meter": float(cpm.mean()),
             "sem_cycles_per_meter": sem, "median_cycles_per_meter": float(np.median(cpm)),
             "escaped": int(sum(r["escaped"] for r in mine)), "jams": int(sum(r["jams"] for r in mine)),
+            "unstable": int(sum(r.get("unstable", False) for r in mine)),
             "ratio_to_slip_free": float(cpm.mean() / floor),
             "mean_distance_m": float(np.mean([r["distance_m"] for r in mine])),
             "mean_sim_time_s": float(np.mean([r["sim_time_s"] for r in mine])),
@@ -110,13 +111,13 @@ def summarize(results: list[dict], controllers: list[str], floor: float) -> list
 def markdown_table(rows: list[dict], floor: float, seeds: list[int]) -> str:
     lines = [f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} trials per controller). "
              f"Slip-free floor: {floor:.3f} cycles/m.", "",
-             "| controller | cycles/m (mean ± s.e.) | median | × floor | escaped | jams | mean distance (m) |",
-             "|---|---|---|---|---|---|---|",
-             f"| slip-free limit | {floor:.3f} | | 1.00 | | | |"]
+             "| controller | cycles/m (mean ± s.e.) | median | × floor | escaped | jams | unstable | mean distance (m) |",
+             "|---|---|---|---|---|---|---|---|",
+             f"| slip-free limit | {floor:.3f} | | 1.00 | | | | |"]
     for r in rows:
         lines.append(f"| {r['controller']} | {r['mean_cycles_per_meter']:.2f} ± {r['sem_cycles_per_meter']:.2f} "
                      f"| {r['median_cycles_per_meter']:.2f} | {r['ratio_to_slip_free']:.2f} "
-                     f"| {r['escaped']}/{r['trials']} | {r['jams']} | {r['mean_distance_m']:.2f} |")
+                     f"| {r['escaped']}/{r['trials']} | {r['jams']} | {r['unstable']} | {r['mean_distance_m']:.2f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -50,7 +50,9 @@ def run_loop(config, init, source: CommandSource, omega_t: float, timers: dict |
     n_ticks = int(round(config.duration / dt))
     sample_every = max(1, int(round(1.0 / (config.trajectory_rate * dt))))
     snapshot_every = max(1, int(round(config.snapshot_period / dt)))
-    means, snapshots, escaped = [], [], False
+    means, snapshots, escaped, unstable = [], [], False, False
+    blowup_ticks = max(1, int(round(config.metrics.blowup_window / dt)))
+    blowup_step = config.metrics.blowup_speed * blowup_ticks * dt
     with build_world(config, init, timers) as world:
         pegs_xy = world.pegs_xy
         markers = world.marker_positions()
@@ -68,6 +70,9 @@ def run_loop(config, init, source: CommandSource, omega_t: float, timers: dict |
                 on_tick(world, tick, markers)
             if (tick + 1) % snapshot_every == 0:
                 snapshots.append((world.t, markers))
+            if len(means) > blowup_ticks and np.hypot(*(means[-1] - means[-1 - blowup_ticks])) > blowup_step:
+                unstable = True
+                break
             if config.stop_on_escape and len(pegs_xy) and np.all(
                     outside_field(markers[front], (0.0, 0.0), config.pegs)):
                 escaped = True
@@ -78,7 +83,8 @@ def run_loop(config, init, source: CommandSource, omega_t: float, timers: dict |
     samples_per_cycle = int(round(2.0 * np.pi / omega_t / dt))
     smoothed = smooth_path(path, samples_per_cycle)
     distance = arc_length(smoothed)
-    cycles = nominal_cycles(omega_t, sim_time)
+    # an unstable run counts as stuck from the blow-up to its time limit
+    cycles = nominal_cycles(omega_t, config.duration if unstable else sim_time)
     jams, jammed = jam_runs(smoothed, samples_per_cycle, config.metrics)
     t = np.arange(len(path)) * dt
     return TrialResult(
@@ -88,5 +94,5 @@ def run_loop(config, init, source: CommandSource, omega_t: float, timers: dict |
         jams=jams, jammed_cycles=jammed, initial=init, pegs_kind=config.pegs.kind,
         pegs_xy=pegs_xy, peg_radius=config.pegs.radius, field_radius=config.pegs.field_radius,
         trajectory_t=t[::sample_every], trajectory_xy=path[::sample_every],
-        snapshots=snapshots, controller_trace=trace,
+        snapshots=snapshots, controller_trace=trace, unstable=unstable,
     )

@@ -7,6 +7,9 @@
 * cycles: nominal body-wave cycles, omega_T t / 2 pi, the same clock for every
   controller (CPGs included).
 * cycles per metre = cycles / distance: the paper's "time to traverse".
+* unstable: the mean marker faster than `blowup_speed` (a numerical blow-up, e.g.
+  a controller fighting the SEA spring at high gain): the trial stops there, the
+  distance counts up to that moment and the cycles to the time limit.
 * a jam: a run of >= `jam_min_cycles` consecutive nominal cycles in each of which the
   smoothed mean marker advanced less than `jam_advance` (m). The slip-free advance is
   about 0.65 m per cycle, a glide among pegs about 0.3 m, so 0.05 m is a stall.
@@ -22,6 +25,12 @@ import numpy as np
 class MetricParams:
     jam_advance: float = 0.05  # m per nominal cycle
     jam_min_cycles: int = 2
+    #: A body whose mean marker moves faster than this over `blowup_window` has left
+    #: physics (the slip-free gait moves it at 0.26 m/s; nothing in the snake can throw
+    #: its centre at 4x that): the trial stops as unstable and counts as jammed from
+    #: there to its time limit.
+    blowup_speed: float = 1.0  # m/s
+    blowup_window: float = 0.05  # s
 
 
 def smooth_path(xy: np.ndarray, window: int) -> np.ndarray:

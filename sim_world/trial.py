@@ -73,6 +73,7 @@ class TrialResult:
     trajectory_xy: np.ndarray  # (n, 2) m, the mean marker, sub-sampled
     snapshots: list = field(default_factory=list)  # [(t, markers (n_modules, 2))]
     controller_trace: dict | None = None
+    unstable: bool = False  # stopped by the blow-up check (metrics.MetricParams.blowup_speed)
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON-able dict (lists, floats)."""
@@ -81,6 +82,7 @@ class TrialResult:
             "cycles_per_meter": self.cycles_per_meter, "distance_m": self.distance_m,
             "cycles": self.cycles, "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s,
             "escaped": self.escaped, "jams": self.jams, "jammed_cycles": self.jammed_cycles,
+            "unstable": self.unstable,
             "initial": asdict(self.initial),
             "pegs": {"kind": self.pegs_kind, "radius": self.peg_radius,
                      "field_radius": self.field_radius, "count": int(len(self.pegs_xy))},
