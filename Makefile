@@ -10,7 +10,7 @@ SNAKE := $(VENV)/bin/snake
 $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PY) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV)/bin/python -m pip install --quiet -e '.[sim,dev]'
+	$(VENV)/bin/python -m pip install --quiet -e '.[sim,dev,deploy]'
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -24,6 +24,11 @@ system-deps:
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	    (apt-get install -y -q iproute2 nftables || (apt-get update -q && apt-get install -y -q iproute2 nftables)) >/dev/null; \
 	  else echo "note: without root and apt-get, the network fault tests will be skipped"; fi; \
+	fi
+	@# the deploy tests start sshd on test hosts in namespaces
+	@if ! [ -x /usr/sbin/sshd ] && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  (apt-get install -y -q openssh-server || (apt-get update -q && apt-get install -y -q openssh-server)) >/dev/null 2>&1 \
+	    || echo "note: openssh-server could not be installed; the SSH deploy test will be skipped"; \
 	fi
 
 test: $(STAMP) system-deps

@@ -21,6 +21,7 @@ COMMANDS = {
     "replay": "deploy.replay:main",
     "status": "deploy.status:main",
     "plot": "deploy.plots:main",
+    "deploy": "deploy.cli:main",
     "faults": "deploy.faults:main",
 }
 BENCHES = {
