@@ -30,6 +30,8 @@ BENCHES = {
     "fig6": "sim_world.bench_fig6:fig6_main",
     "spacing": "sim_world.bench_fig6:spacing_main",
     "tune": "sim_world.tune:main",
+    "loop": "deploy.bench_loop:loop_main",
+    "scale": "deploy.bench_loop:scale_main",
 }
 
 

@@ -1,0 +1,661 @@
+"""`snake bench loop` and `snake bench scale`: the distributed loop's latency, misses, CPU and memory.
+
+Each measured run starts a whole process graph on this machine, as `snake
+launch --mode realtime` does (deploy.graph.build_graph, deploy.launch.Supervisor,
+one process group per node, a hub session served here), waits until the
+world's clock runs with every process up (``--wait-for-all``), lets it settle
+for ``--warmup`` s and measures for ``--seconds`` s, then stops every group.
+
+Figures (all on ``time.monotonic()``, one clock for every process here):
+
+- fan-in: from the head's ``put`` of shape state k to the arrival, in the
+  head process's subscription callback, of the last active module's feedback
+  whose ``shape_seq`` is k (deploy.bench_probe records both in the head).
+  A broadcast misses its deadline when that fan-in is not complete within one
+  control period (it never completes if some module never acted on state k).
+- encoder -> command: from the world's ``put`` of encoder frame k to the
+  arrival at the world of module i's command made from frame k (its
+  ``tick``), per command; late past one period or never: missed.
+- skipped ticks: the fixed-rate loops' own count of ticks they could not
+  start on time (FixedRate.missed, from each process's ``stopped`` event).
+- CPU share (of one core) and resident memory of every process, from /proc,
+  over the measured window; the head's controller ``step`` time.
+
+`snake bench loop` runs ours and the same loop written directly on
+zenoh-python (deploy.bench_baseline) one after the other at every rate (the
+order alternates between rates) and gives the ratio of ours to it. `snake
+bench scale` runs ours with more module processes at one rate, and the
+lockstep throughput: simulated s per wall s of the distributed lockstep trial
+against the in-process trial (sim_world.trial.run_trial) of the same seed.
+The machine's load average is recorded before and after every run: figures
+from a loaded machine are pessimistic.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import queue
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from deploy.bench_probe import ENV as PROBE_ENV
+
+STOP_GRACE = 10.0  # s: the probes write their records after SIGTERM
+TARGETS = {
+    "fanin_p99_ms_200hz_18": 2.0,
+    "missed_share_200hz_18": 0.001,
+    "ratio_p99_max": 1.25,
+    "missed_share_100hz_72": 0.01,
+    "rss_mb_per_module_max": 40.0,
+    "lockstep_realtime_factor_min": 3.0,
+}
+
+
+# -- /proc ----------------------------------------------------------------------------
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def proc_cpu_s(pid: int) -> float | None:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
+
+
+def proc_rss_mb(pid: int) -> float | None:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def proc_pss_uss_mb(pid: int) -> tuple[float | None, float | None]:
+    """(proportional, private) resident MB from /proc/PID/smaps_rollup: shared library pages split or left out."""
+    got = {}
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                parts = line.split()
+                if parts and parts[0] in ("Pss:", "Private_Clean:", "Private_Dirty:"):
+                    got[parts[0]] = int(parts[1]) / 1024.0
+    except OSError:
+        return None, None
+    uss = got.get("Private_Clean:", 0.0) + got.get("Private_Dirty:", 0.0) if got else None
+    return got.get("Pss:"), uss
+
+
+def machine_busy() -> tuple[float, float]:
+    """(busy jiffies, total jiffies) of all CPUs, from /proc/stat."""
+    with open("/proc/stat") as f:
+        parts = [int(v) for v in f.readline().split()[1:]]
+    idle = parts[3] + (parts[4] if len(parts) > 4 else 0)
+    return float(sum(parts) - idle), float(sum(parts))
+
+
+def load() -> list[float]:
+    return [round(v, 2) for v in os.getloadavg()]
+
+
+# -- statistics -----------------------------------------------------------------------
+def stats_ms(values: list[float]) -> dict:
+    """p50, p99, max (ms) and count of durations in s."""
+    if not values:
+        return {"n": 0, "p50": None, "p99": None, "max": None}
+    v = sorted(values)
+
+    def q(p):
+        return 1e3 * v[min(len(v) - 1, max(0, int(math.ceil(p * len(v))) - 1))]
+
+    return {"n": len(v), "p50": round(q(0.50), 3), "p99": round(q(0.99), 3), "max": round(1e3 * v[-1], 3)}
+
+
+def fan_in(head: dict, responders: set[int], period: float, t0: float, t1: float) -> dict:
+    """Broadcast k (put, in [t0, t1]) -> the last responder's feedback with shape_seq k (arrival)."""
+    sent = {}
+    for t, key, f, _dur in head["tx"]:
+        if key.endswith("/head/shape") and "seq" in f and t0 <= t <= t1:
+            sent.setdefault(f["seq"], t)
+    arrivals: dict[int, dict[int, float]] = {}
+    for t, key, f in head["rx"]:
+        if "/feedback" in key and f.get("index") in responders and f.get("shape_seq") in sent:
+            arrivals.setdefault(f["shape_seq"], {}).setdefault(f["index"], t)
+    lat, incomplete, late = [], 0, 0
+    for seq, t in sent.items():
+        got = arrivals.get(seq, {})
+        if len(got) < len(responders):
+            incomplete += 1
+            continue
+        d = max(got.values()) - t
+        lat.append(d)
+        late += d > period
+    n = len(sent)
+    return {"ms": stats_ms(lat), "broadcasts": n, "incomplete": incomplete, "late": late,
+            "missed_share": round((incomplete + late) / n, 5) if n else None}
+
+
+def encoder_to_command(world: dict, modules: int, period: float, t0: float, t1: float) -> dict:
+    """World frame k (put, in [t0, t1]) -> arrival of module i's command made from frame k."""
+    sent = {}
+    for t, key, f, _dur in world["tx"]:
+        if key.endswith("/world/encoders") and "tick" in f and t0 <= t <= t1:
+            sent.setdefault(f["tick"], t)
+    first: dict[tuple[int, int], float] = {}
+    for t, key, f in world["rx"]:
+        if "/command" in key and f.get("tick") in sent and f.get("index") is not None:
+            first.setdefault((f["tick"], f["index"]), t)
+    lat, missing, late, tick_max = [], 0, 0, []
+    for k, t in sent.items():
+        worst = 0.0
+        for i in range(modules):
+            a = first.get((k, i))
+            if a is None:
+                missing += 1
+                worst = math.inf
+                continue
+            lat.append(a - t)
+            late += a - t > period
+            worst = max(worst, a - t)
+        if math.isfinite(worst):
+            tick_max.append(worst)
+    n = len(sent) * modules
+    return {"ms": stats_ms(lat), "all_modules_ms": stats_ms(tick_max), "commands": n, "missing": missing,
+            "late": late, "missed_share": round((missing + late) / n, 5) if n else None}
+
+
+def skipped_ticks(events_by_node: dict[str, list[dict]], span: dict[str, float], rate: float) -> dict:
+    """FixedRate.missed of each process's ``stopped`` event, as a share of the ticks it ran."""
+    out = {}
+    for role in ("head", "world", "module"):
+        missed, ticks = 0, 0.0
+        for name, events in events_by_node.items():
+            if not name.startswith(role):
+                continue
+            for e in events:
+                if e.get("event") == "stopped" and "missed_ticks" in e:
+                    missed += int(e["missed_ticks"] or 0)
+            ticks += span.get(name, 0.0) * rate
+        out[role] = {"skipped": missed, "share": round(missed / ticks, 5) if ticks else None}
+    return out
+
+
+# -- one run --------------------------------------------------------------------------
+@dataclasses.dataclass
+class RunSpec:
+    kind: str  # ours | plain | proto (ours with module_wrapper)
+    modules: int
+    rate: float
+    seconds: float
+    warmup: float
+    controller: str = "amp-wave-phase"
+    seed: int = 1  # 1: the trial runs its whole duration in this tree (others stop early as unstable)
+    robot: str = "sea"
+    pegs: str = "none"  # realtime runs: no pegs, so no run ends early as unstable inside the window
+    startup_timeout: float = 180.0
+    module_wrapper: str | None = None  # a module (or .py script) run instead of `snake module`: prototypes
+    zenoh_config: str | None = None  # a JSON5 file every process loads (tuning experiments)
+    client_mode: bool = False  # processes as Zenoh clients of a router hub (star instead of a mesh)
+
+
+def _nodes(spec: RunSpec, probes: dict[str, Path]):
+    from deploy.graph import Node, RunOptions, ZENOH_RUNTIME, build_graph
+
+    env = {"ZENOH_RUNTIME": ZENOH_RUNTIME}
+    if spec.kind == "plain":
+        common = ("--rate", repr(spec.rate), "--modules", str(spec.modules), "--robot", spec.robot)
+        if spec.zenoh_config:
+            common += ("--config", spec.zenoh_config)
+        if spec.client_mode:
+            common += ("--zenoh-mode", "client")
+        base = (sys.executable, "-m", "deploy.bench_baseline")
+        nodes = [Node("world", "world", (*base, "world", *common, "--seed", str(spec.seed), "--pegs", spec.pegs),
+                      spec.rate, (), 1.0,
+                      env={**env, PROBE_ENV: str(probes["world"])}),
+                 Node("head", "head", (*base, "head", *common), spec.rate, (), 1.0,
+                      env={**env, PROBE_ENV: str(probes["head"])})]
+        nodes += [Node(f"module{i}", "module", (*base, "module", *common, "--index", str(i)), spec.rate, (), 1.0)
+                  for i in range(spec.modules)]
+        return nodes
+    from sim_world.trial import TrialConfig, initial_conditions
+
+    phase = initial_conditions(spec.seed, TrialConfig().position_jitter).phase
+    options = RunOptions(robot=spec.robot, modules=spec.modules, controller=spec.controller, mode="realtime",
+                         rate=spec.rate, seed=spec.seed, duration=3600.0, initial_phase=phase, pegs=spec.pegs,
+                         stop_on_escape=False)
+    nodes = []
+    flags = (("--config", spec.zenoh_config) if spec.zenoh_config else ()) + \
+        (("--zenoh-mode", "client") if spec.client_mode else ())
+    for node in build_graph(options).nodes:
+        node = dataclasses.replace(node, command=(*node.command, *flags))
+        if node.role in ("head", "world"):
+            node = dataclasses.replace(node, command=(sys.executable, "-m", "deploy.bench_probe", *node.command[1:]),
+                                       env={**node.env, PROBE_ENV: str(probes[node.role])})
+        elif node.role == "module" and spec.module_wrapper and spec.kind == "proto":
+            run = (spec.module_wrapper,) if spec.module_wrapper.endswith(".py") else ("-m", spec.module_wrapper)
+            node = dataclasses.replace(node, command=(sys.executable, *run, *node.command[1:]))
+        nodes.append(node)
+    return nodes
+
+
+def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
+    """Start the graph, wait for the world's first tick, measure, stop every group; the figures."""
+    import zenoh
+
+    from deploy.launch import Supervisor
+    from transport.config import SessionSettings, build_config, free_tcp_endpoint
+    from transport.runtime import parse_events
+
+    log_dir.mkdir(parents=True, exist_ok=True)
+    probes = {r: log_dir / f"{r}.probe.json" for r in ("head", "world")}
+    for p in probes.values():
+        p.unlink(missing_ok=True)
+    hub = free_tcp_endpoint()
+    if spec.kind == "plain":
+        from deploy.bench_baseline import plain_config
+
+        conf = plain_config(hub, serve=True, mode="router" if spec.client_mode else "peer")
+        extra = {}
+    else:
+        conf = build_config(SessionSettings(robot=spec.robot, hub=hub, serve_hub=True,
+                                            mode="router" if spec.client_mode else None))
+        extra = {"world": ["--wait-for-all", "--startup-timeout", repr(spec.startup_timeout),
+                           "--json", str(log_dir / "world.json")]}
+    period = 1.0 / spec.rate
+    load_before = load()
+    sup = Supervisor(hub, log_dir, extra=extra)
+    out = {"kind": spec.kind, "modules": spec.modules, "rate_hz": spec.rate, "seconds": spec.seconds,
+           "warmup_s": spec.warmup, "load_before": load_before}
+    session = zenoh.open(conf)
+    t_start = time.monotonic()
+    try:
+        for node in _nodes(spec, probes):
+            sup.start(node)
+        world = sup.running["world"]
+        deadline = time.monotonic() + spec.startup_timeout + 30.0
+        first = None
+        while first is None:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{spec.kind}: the world did not start within {spec.startup_timeout} s "
+                                   f"(logs in {log_dir})")
+            ended = sup.check()
+            if ended or world.proc.poll() is not None:
+                names = [r.node.name for r in ended] or ["world"]
+                raise RuntimeError(f"{spec.kind}: {names} exited during start-up (logs in {log_dir})")
+            try:
+                line = world.lines.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if line and line.startswith("{") and "progress" in line:
+                first = time.monotonic()
+        out["startup_s"] = round(first - t_start, 2)
+        time.sleep(spec.warmup)
+        pids = {name: run.proc.pid for name, run in sup.running.items()}
+        cpu0 = {name: proc_cpu_s(pid) for name, pid in pids.items()}
+        busy0 = machine_busy()
+        t0 = time.monotonic()
+        time.sleep(spec.seconds)
+        t1 = time.monotonic()
+        cpu1 = {name: proc_cpu_s(pid) for name, pid in pids.items()}
+        busy1 = machine_busy()
+        rss = {name: proc_rss_mb(pid) for name, pid in pids.items()}
+        pss_uss = {name: proc_pss_uss_mb(pid) for name, pid in pids.items()}
+        dead = [r.node.name for r in sup.check()]
+        if world.proc.poll() is not None:
+            dead.append("world")
+        out["died_during_run"] = dead  # e.g. the world's trial stopped (unstable): the window is partial
+    finally:
+        sup.stop_all(STOP_GRACE)
+        session.close()
+    out["load_after"] = load()
+    out["machine_busy_share"] = round((busy1[0] - busy0[0]) / max(1.0, busy1[1] - busy0[1]), 3)
+    wall = t1 - t0
+
+    def cpu_share(name):
+        a, b = cpu0.get(name), cpu1.get(name)
+        return None if a is None or b is None else (b - a) / wall
+
+    modules = [f"module{i}" for i in range(spec.modules)]
+    mod_cpu = [c for c in (cpu_share(m) for m in modules) if c is not None]
+    mod_rss = [r for r in (rss.get(m) for m in modules) if r is not None]
+    out["cpu_share"] = {
+        "head": _round(cpu_share("head")), "world": _round(cpu_share("world")),
+        "module_mean": _round(sum(mod_cpu) / len(mod_cpu)) if mod_cpu else None,
+        "module_max": _round(max(mod_cpu)) if mod_cpu else None,
+        "all_processes": _round(sum(c for c in (cpu_share(n) for n in pids) if c is not None)),
+    }
+    out["rss_mb"] = {"head": _round(rss.get("head"), 1), "world": _round(rss.get("world"), 1),
+                     "module_mean": _round(sum(mod_rss) / len(mod_rss), 1) if mod_rss else None,
+                     "module_max": _round(max(mod_rss), 1) if mod_rss else None}
+    mod_pss = [pss_uss[m][0] for m in modules if pss_uss.get(m, (None,))[0] is not None]
+    mod_uss = [pss_uss[m][1] for m in modules if pss_uss.get(m, (None, None))[1] is not None]
+    out["rss_mb"].update(module_pss_mean=_round(sum(mod_pss) / len(mod_pss), 1) if mod_pss else None,
+                         module_private_mean=_round(sum(mod_uss) / len(mod_uss), 1) if mod_uss else None)
+    records = {}
+    for role, path in probes.items():
+        if not path.exists():
+            raise RuntimeError(f"{spec.kind}: no probe record from the {role} (logs in {log_dir})")
+        records[role] = json.loads(path.read_text())
+    responders = set(range(0, spec.modules, 2))  # the active joints: the head subscribes to their feedback only
+    out["fanin"] = fan_in(records["head"], responders, period, t0, t1)
+    out["encoder_to_command"] = encoder_to_command(records["world"], spec.modules, period, t0, t1)
+    steps = [s for s, t in zip(records["head"].get("step_s", []), records["head"].get("step_t", [])) if t0 <= t <= t1]
+    puts = [d for t, key, _f, d in records["head"]["tx"] if key.endswith("/head/shape") and t0 <= t <= t1]
+    out["head_step_us"] = _us(steps) if steps else None
+    out["head_put_us"] = _us(puts)
+    if spec.kind == "plain":
+        out["skipped_ticks"] = {r: {"skipped": records[r]["extra"].get("missed_ticks"),
+                                    "share": _share(records[r]["extra"])} for r in ("head", "world")}
+    else:
+        events, span = {}, {}
+        for name in ["head", "world", *modules]:
+            path = log_dir / f"{name}.log"
+            ev = parse_events(path.read_text(errors="replace")) if path.exists() else []
+            events[name] = ev
+            ts = [e["t"] for e in ev if e.get("event") in ("up", "first_tick", "stopped")]
+            span[name] = (max(ts) - min(ts)) if len(ts) >= 2 else 0.0
+        out["skipped_ticks"] = skipped_ticks(events, span, spec.rate)
+    out["log_dir"] = str(log_dir)
+    return out
+
+
+def _share(extra: dict):
+    ticks = (extra.get("ticks") or 0) + (extra.get("missed_ticks") or 0)
+    return round(extra.get("missed_ticks", 0) / ticks, 5) if ticks else None
+
+
+def _us(values: list[float]) -> dict:
+    s = stats_ms(values)
+    return {k: (round(v * 1e3, 1) if isinstance(v, float) else v) for k, v in s.items()}
+
+
+def _round(v, nd=3):
+    return None if v is None else round(v, nd)
+
+
+# -- lockstep throughput ------------------------------------------------------------------
+def lockstep_throughput(modules: int, seed: int, duration: float, controller: str, log_dir: Path) -> dict:
+    """Simulated s per wall s: the distributed lockstep trial (snake launch) and the in-process one."""
+    from deploy.graph import RunOptions
+    from deploy.launch import launch
+    from sim_world.params import RobotParams
+    from sim_world.trial import TrialConfig, initial_conditions, run_trial
+
+    phase = initial_conditions(seed, TrialConfig().position_jitter).phase
+    load_before = load()
+    options = RunOptions(modules=modules, controller=controller, mode="lockstep", seed=seed, duration=duration,
+                         initial_phase=phase, stop_on_escape=False)
+    res = launch(options, log_dir / "lockstep.json", log_dir=log_dir / "lockstep", show_status=False)
+    if res.result is None:
+        raise RuntimeError(f"lockstep launch exited {res.code} (logs in {res.log_dir})")
+    d = res.result
+    robot = RobotParams() if modules == RobotParams().n_modules else RobotParams(n_modules=modules)
+    config = TrialConfig(controller=controller, seed=seed, duration=duration, robot=robot, stop_on_escape=False)
+    ip = run_trial(config)
+    dist_rt = d["sim_time_s"] / max(d["wall_time_s"], 1e-9)
+    ip_rt = ip.sim_time_s / max(ip.wall_time_s, 1e-9)
+    return {"modules": modules, "seed": seed, "sim_s": d["sim_time_s"], "load_before": load_before,
+            "distributed": {"wall_s": round(d["wall_time_s"], 3), "realtime_factor": round(dist_rt, 3),
+                            "wall_s_with_startup": round(res.wall_s, 2)},
+            "in_process": {"wall_s": round(ip.wall_time_s, 3), "realtime_factor": round(ip_rt, 3)},
+            "distributed_over_in_process": round(dist_rt / ip_rt, 4),
+            "same_result": bool(abs(d["distance_m"] - ip.distance_m) < 1e-12 and d["sim_time_s"] == ip.sim_time_s),
+            "load_after": load()}
+
+
+# -- tables ---------------------------------------------------------------------------
+def _f(v, fmt="{:.2f}"):
+    return "-" if v is None else fmt.format(v)
+
+
+def run_row(r: dict) -> str:
+    fi, ec = r["fanin"], r["encoder_to_command"]
+    sk = r["skipped_ticks"]
+    kind = r["kind"] + (" (world ended early)" if r.get("died_during_run") else "")
+    return (f"| {kind} | {r['modules']} | {r['rate_hz']:.0f} | {_f(fi['ms']['p50'])} | {_f(fi['ms']['p99'])} | "
+            f"{_f(fi['ms']['max'])} | {_f(_pct100(fi['missed_share']), '{:.2f}')} | "
+            f"{_f(ec['ms']['p50'])} | {_f(ec['ms']['p99'])} | {_f(ec['ms']['max'])} | "
+            f"{_f(_pct100(ec['missed_share']), '{:.2f}')} | "
+            f"{_f(_pct(sk.get('head')), '{:.1f}')} / {_f(_pct(sk.get('module')), '{:.1f}')} / "
+            f"{_f(_pct(sk.get('world')), '{:.1f}')} | "
+            f"{_f(_pct100(r['cpu_share']['module_mean']), '{:.1f}')} | "
+            f"{_f(r['rss_mb']['module_max'], '{:.1f}')} | "
+            f"{_f(r['head_step_us']['p50'] if r.get('head_step_us') else None, '{:.0f}')} | "
+            f"{_f(100 * r['machine_busy_share'], '{:.0f}')} | {r['load_before'][0]:.1f} -> {r['load_after'][0]:.1f} |")
+
+
+def _pct100(share):
+    return None if share is None else 100 * share
+
+
+def _pct(entry):
+    return None if not entry or entry.get("share") is None else 100 * entry["share"]
+
+
+RUN_HEADER = ("| loop | modules | Hz | fan-in p50 ms | p99 | max | missed % | enc->cmd p50 ms | p99 | max | "
+              "missed % | skipped ticks % head / module / world | CPU % per module | RSS MB per module (max) | "
+              "head step µs p50 | machine busy % | load 1-min before -> after |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+
+
+def markdown(result: dict) -> str:
+    lines = [RUN_HEADER] + [run_row(r) for r in result.get("runs", [])]
+    if result.get("ratios"):
+        lines += ["", "| loop | Hz | modules | fan-in p99 / plain's | fan-in p50 / plain's | enc->cmd p99 / plain's |",
+                  "|---|---|---|---|---|---|"]
+        for q in result["ratios"]:
+            lines.append(f"| {q['kind']} | {q['rate_hz']:.0f} | {q['modules']} | {_f(q['fanin_p99'])} | "
+                         f"{_f(q['fanin_p50'])} | {_f(q['enc_cmd_p99'])} |")
+    ls = result.get("lockstep")
+    if ls:
+        lines += ["", "| lockstep trial | modules | sim s | wall s | sim s per wall s | load 1-min |",
+                  "|---|---|---|---|---|---|",
+                  f"| distributed | {ls['modules']} | {ls['sim_s']:.1f} | {ls['distributed']['wall_s']:.1f} | "
+                  f"{ls['distributed']['realtime_factor']:.2f} | {ls['load_before'][0]:.1f} |",
+                  f"| in-process | {ls['modules']} | {ls['sim_s']:.1f} | {ls['in_process']['wall_s']:.1f} | "
+                  f"{ls['in_process']['realtime_factor']:.2f} | {ls['load_after'][0]:.1f} |"]
+    return "\n".join(lines)
+
+
+def ratios(runs: list[dict]) -> list[dict]:
+    out = []
+    for r in runs:
+        if r["kind"] == "plain":
+            continue
+        plain = [p for p in runs
+                 if p["kind"] == "plain" and p["rate_hz"] == r["rate_hz"] and p["modules"] == r["modules"]]
+        if not plain:
+            continue
+        p = plain[0]
+
+        def ratio(a, b):
+            return None if a is None or not b else round(a / b, 3)
+
+        out.append({"kind": r["kind"], "rate_hz": r["rate_hz"], "modules": r["modules"],
+                    "fanin_p99": ratio(r["fanin"]["ms"]["p99"], p["fanin"]["ms"]["p99"]),
+                    "fanin_p50": ratio(r["fanin"]["ms"]["p50"], p["fanin"]["ms"]["p50"]),
+                    "enc_cmd_p99": ratio(r["encoder_to_command"]["ms"]["p99"], p["encoder_to_command"]["ms"]["p99"])})
+    return out
+
+
+def targets(result: dict) -> dict:
+    """Each issue-8 target this result can judge: met (True/False) with the figure."""
+    out = {}
+    for r in result.get("runs", []):
+        if r["kind"] == "ours" and r["rate_hz"] == 200 and r["modules"] == 18:
+            out["fanin_p99_le_2ms_200hz_18"] = {"value": r["fanin"]["ms"]["p99"],
+                                                "met": _le(r["fanin"]["ms"]["p99"], TARGETS["fanin_p99_ms_200hz_18"])}
+            out["missed_lt_0.1pct_200hz_18"] = {"value": r["fanin"]["missed_share"],
+                                                "met": _lt(r["fanin"]["missed_share"],
+                                                           TARGETS["missed_share_200hz_18"])}
+        if r["kind"] == "ours" and r["rate_hz"] == 100 and r["modules"] == 72:
+            out["missed_lt_1pct_100hz_72"] = {"value": r["fanin"]["missed_share"],
+                                              "met": _lt(r["fanin"]["missed_share"], TARGETS["missed_share_100hz_72"])}
+        if r["kind"] == "ours" and r["rss_mb"]["module_max"] is not None:
+            key = f"rss_le_40mb_{r['modules']}"
+            out[key] = {"value": r["rss_mb"]["module_max"],
+                        "met": r["rss_mb"]["module_max"] <= TARGETS["rss_mb_per_module_max"]}
+    for q in result.get("ratios", []):
+        if q["kind"] == "ours" and q["rate_hz"] == 200 and q["modules"] == 18:
+            out["ratio_p99_le_1.25_200hz_18"] = {"value": q["fanin_p99"],
+                                                 "met": _le(q["fanin_p99"], TARGETS["ratio_p99_max"])}
+    ls = result.get("lockstep")
+    if ls:
+        out["lockstep_ge_3x"] = {"value": ls["distributed"]["realtime_factor"],
+                                 "met": ls["distributed"]["realtime_factor"] >= TARGETS["lockstep_realtime_factor_min"]}
+    return out
+
+
+def _le(v, lim):
+    return v is not None and v <= lim
+
+
+def _lt(v, lim):
+    return v is not None and v < lim
+
+
+# -- entry points -----------------------------------------------------------------------
+def _common(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--seconds", type=float, default=10.0, help="measured window per run, s (default 10)")
+    ap.add_argument("--warmup", type=float, default=2.0, help="s after the first tick before measuring (default 2)")
+    ap.add_argument("--controller", default="amp-wave-phase")
+    ap.add_argument("--pegs", default="none", choices=("none", "irregular", "square", "hex"),
+                    help="peg field of the realtime runs' world (default none: no run ends early as unstable)")
+    ap.add_argument("--json", type=Path, default=None, help="write the figures here")
+    ap.add_argument("--log-dir", type=Path, default=None, help="logs and probe records (default: a temp dir)")
+    # experiments: a prototype script run instead of `snake module` (an extra "proto" run beside ours),
+    # a Zenoh JSON5 file for every process, clients of a router hub instead of a peer mesh
+    ap.add_argument("--module-wrapper", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--zenoh-config", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--client-mode", action="store_true", help=argparse.SUPPRESS)
+
+
+def _finish(result: dict, args) -> int:
+    result["targets"] = targets(result)
+    result["machine"] = {"cpus": os.cpu_count(), "load_end": load()}
+    table = markdown(result)
+    result["markdown"] = table
+    print(table)
+    if result["targets"]:
+        print("\ntargets: " + ", ".join(f"{k} {'met' if v['met'] else 'MISSED'} ({v['value']})"
+                                        for k, v in result["targets"].items()))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=1))
+    return 1 if result.get("errors") else 0
+
+
+def _attempt(result: dict, spec: RunSpec, log_dir: Path) -> dict | None:
+    """One run into result["runs"], or its failure into result["errors"] (the bench goes on)."""
+    try:
+        r = run_once(spec, log_dir)
+    except RuntimeError as err:
+        _say(f"bench: run failed: {err}")
+        result.setdefault("errors", []).append({"kind": spec.kind, "modules": spec.modules, "rate_hz": spec.rate,
+                                                "error": str(err)})
+        return None
+    result["runs"].append(r)
+    return r
+
+
+def _say(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def runnable_rate(rate: float) -> str | None:
+    """None if the PyBullet world can run at ``rate``, else why not (its period must be whole physics steps)."""
+    from sim_world.params import WorldParams
+
+    dt = WorldParams().physics_dt
+    steps = (1.0 / rate) / dt
+    if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+        return (f"{rate:g} Hz: the control period {1e3 / rate:g} ms is not a whole number of the world's "
+                f"{1e3 * dt:g} ms physics steps (runnable: 800/k Hz, e.g. 100, 200, 400)")
+    return None
+
+
+def loop_main(argv: list[str] | None = None) -> int:
+    """`snake bench loop [--rates 100 200 500] [--modules 18] [--seconds S] [--json FILE]`."""
+    ap = argparse.ArgumentParser(prog="snake bench loop", description="Realtime loop latency: ours vs plain Zenoh.")
+    ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 200.0, 400.0],
+                    help="control rates, Hz (default 100 200 400: the world's 1.25 ms physics step rules out 500)")
+    ap.add_argument("--modules", type=int, default=18)
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each kind per rate (alternating order)")
+    ap.add_argument("--no-baseline", action="store_true", help="ours only")
+    _common(ap)
+    args = ap.parse_args(argv)
+    if not 2 <= args.modules <= 256 or args.seconds <= 0 or any(r <= 0 for r in args.rates):
+        print("snake bench loop: --modules 2..256, positive --seconds and --rates", file=sys.stderr)
+        return 2
+    root = Path(args.log_dir or tempfile.mkdtemp(prefix="snake-bench-loop-"))
+    result = {"bench": "loop", "load_start": load(), "runs": [], "skipped_rates": {}}
+    n = 0
+    for rate in args.rates:
+        why = runnable_rate(rate)
+        if why:
+            _say(f"bench loop: skipping {why}")
+            result["skipped_rates"][f"{rate:g}"] = why
+            continue
+        for rep in range(args.repeat):
+            kinds = ["ours"] if args.no_baseline else (["ours", "plain"] if n % 2 == 0 else ["plain", "ours"])
+            if args.module_wrapper:
+                kinds.insert(1, "proto")
+            n += 1
+            for kind in kinds:
+                spec = RunSpec(kind, args.modules, rate, args.seconds, args.warmup, args.controller,
+                               pegs=args.pegs, module_wrapper=args.module_wrapper, zenoh_config=args.zenoh_config,
+                               client_mode=args.client_mode)
+                _say(f"bench loop: {kind}, {args.modules} modules, {rate:.0f} Hz, {args.seconds:.0f} s "
+                     f"(load {load()[0]:.1f})")
+                r = _attempt(result, spec, root / f"{kind}-{rate:.0f}hz-{args.modules}-{rep}")
+                if r is not None:
+                    _say(run_row(r))
+    result["ratios"] = ratios(result["runs"])
+    return _finish(result, args)
+
+
+def scale_main(argv: list[str] | None = None) -> int:
+    """`snake bench scale [--modules 18 36 72] [--rate 100] [--seconds S] [--json FILE]`, and lockstep throughput."""
+    ap = argparse.ArgumentParser(prog="snake bench scale", description="More module processes; lockstep throughput.")
+    ap.add_argument("--modules", type=int, nargs="+", default=[18, 36, 72])
+    ap.add_argument("--rate", type=float, default=100.0)
+    ap.add_argument("--baseline", action="store_true", help="also the plain-Zenoh loop at every size")
+    ap.add_argument("--lockstep-modules", type=int, default=18)
+    ap.add_argument("--lockstep-duration", type=float, default=10.0,
+                    help="s of simulated time of the lockstep trials (0: skip them)")
+    ap.add_argument("--seed", type=int, default=1, help="trial seed of every run (default 1: runs its whole duration)")
+    _common(ap)
+    args = ap.parse_args(argv)
+    if any(not 2 <= m <= 256 for m in args.modules) or args.rate <= 0 or args.seconds <= 0:
+        print("snake bench scale: --modules 2..256, positive --rate and --seconds", file=sys.stderr)
+        return 2
+    if runnable_rate(args.rate):
+        print(f"snake bench scale: {runnable_rate(args.rate)}", file=sys.stderr)
+        return 2
+    root = Path(args.log_dir or tempfile.mkdtemp(prefix="snake-bench-scale-"))
+    result = {"bench": "scale", "load_start": load(), "runs": []}
+    for m in args.modules:
+        for kind in (["ours", "plain"] if args.baseline else ["ours"]) + (["proto"] if args.module_wrapper else []):
+            _say(f"bench scale: {kind}, {m} modules, {args.rate:.0f} Hz, {args.seconds:.0f} s (load {load()[0]:.1f})")
+            spec = RunSpec(kind, m, args.rate, args.seconds, args.warmup, args.controller, seed=args.seed,
+                           pegs=args.pegs, startup_timeout=60.0 + 3.0 * m, module_wrapper=args.module_wrapper,
+                           zenoh_config=args.zenoh_config, client_mode=args.client_mode)
+            r = _attempt(result, spec, root / f"{kind}-{args.rate:.0f}hz-{m}")
+            if r is not None:
+                _say(run_row(r))
+    result["ratios"] = ratios(result["runs"])
+    if args.lockstep_duration > 0:
+        _say(f"bench scale: lockstep trial, {args.lockstep_modules} modules, seed {args.seed}, "
+             f"{args.lockstep_duration:.0f} s sim, distributed then in-process (load {load()[0]:.1f})")
+        result["lockstep"] = lockstep_throughput(args.lockstep_modules, args.seed, args.lockstep_duration,
+                                                 args.controller, root)
+    return _finish(result, args)
