@@ -180,6 +180,7 @@ class Decoder:
     check_replay: bool = True
     replay_reset_after: float = 0.5
     _gates: dict = field(default_factory=dict)
+    _keys: dict = field(default_factory=dict)
 
     def __post_init__(self):
         keys.robot_name(self.robot)
@@ -192,17 +193,32 @@ class Decoder:
             return None
         return msg
 
+    def _key_meaning(self, key: str) -> tuple:
+        """(KeyInfo, message type) of a key, or the MessageError it earns; memoized per key.
+
+        Parsing a key costs about as much as decoding the payload; a robot has few
+        keys, and a flood of invented ones only clears the memo.
+        """
+        meaning = self._keys.get(key)
+        if meaning is None:
+            try:
+                info = keys.parse(key)
+                if info.robot != self.robot:
+                    raise MessageError(WRONG_ROBOT, f"key of robot {info.robot!r}")
+                meaning = (info, protocol.message_for_key(key))
+            except keys.BadKey as exc:
+                meaning = MessageError(KEY_MISMATCH, str(exc))
+            except MessageError as exc:
+                meaning = exc
+            if len(self._keys) >= _MAX_GATES:
+                self._keys.clear()
+            self._keys[key] = meaning
+        if isinstance(meaning, MessageError):
+            raise MessageError(meaning.reason, meaning.detail)
+        return meaning
+
     def _decode(self, raw: RawSample, now: float) -> Any:
-        try:
-            info = keys.parse(raw.key)
-        except keys.BadKey as exc:
-            raise MessageError(KEY_MISMATCH, str(exc)) from None
-        if info.robot != self.robot:
-            raise MessageError(WRONG_ROBOT, f"key of robot {info.robot!r}")
-        try:
-            expected = protocol.message_for_key(raw.key)
-        except keys.BadKey as exc:
-            raise MessageError(KEY_MISMATCH, str(exc)) from None
+        info, expected = self._key_meaning(raw.key)
         if self.message is not None and expected is not self.message:
             raise MessageError(KEY_MISMATCH, f"{raw.key} carries {expected.__name__}, not {self.message.__name__}")
         if raw.oversize:
