@@ -131,7 +131,11 @@ def cmd_plan(args) -> int:
         except RemoteError as exc:
             _err(str(exc))
             return 1
-        print(proc.stdout if args.verbose else _tail(proc.stdout, 200))
+        text = proc.stdout + proc.stderr
+        if not args.verbose and "--> Detected changes" in text:
+            text = text[text.index("--> Detected changes"):]
+            text = text[:text.index("--> Disconnecting")] if "--> Disconnecting" in text else text
+        print(text.rstrip())
         if proc.returncode != 0:
             _err(f"plan failed (pyinfra exit {proc.returncode}):\n{_tail(proc.stderr)}")
             return 1

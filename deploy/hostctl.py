@@ -275,9 +275,12 @@ def _order(service: str) -> int:
     return 0 if service.startswith("snake-router") else 1 if service.startswith(("snake-head", "snake-standby")) else 2
 
 
-def start(h: Host) -> None:
+def start(h: Host, old_services: list[str] | None = None) -> None:
     m = h.manifest()
     if m["service_manager"] == "systemd":
+        gone = [s for s in (old_services or []) if s not in m["services"]]
+        if gone:  # e.g. a module moved to another computer: it must not come back at boot
+            subprocess.run(["systemctl", "disable", *gone], check=False)
         _systemctl("enable", *m["services"])
         _systemctl("restart", *m["services"])
     else:
@@ -313,7 +316,7 @@ def activate(h: Host, release: str) -> dict:
     h.switch(h.current, release)
     if h.manifest()["service_manager"] == "systemd":
         install_units(h)
-    start(h)
+    start(h, old_services)
     return status(h)
 
 
@@ -336,13 +339,14 @@ def rollback(h: Host) -> dict:
         target = older[-1] if older else None
     if target is None:
         raise SystemExit("snake-hostctl: no release to roll back to")
-    stop(h, _services_of(h, cur))
+    old_services = _services_of(h, cur)
+    stop(h, old_services)
     h.switch(h.current, target)
     if cur:
         h.switch(h.previous, cur)  # a second rollback returns (a roll forward)
     if h.manifest()["service_manager"] == "systemd":
         install_units(h)
-    start(h)
+    start(h, old_services)
     return status(h)
 
 

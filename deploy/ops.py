@@ -42,8 +42,8 @@ def _stage_common():
         server.shell(name="install directories; prune old releases", commands=[
             f"mkdir -p {dirs} && chmod 750 {root}/tls" + (f" && chgrp {group} {root}/tls" if group else "") +
             f" && {hostctl} prune --keep {d.snake_keep}"])
-    for name, src, mode in d.snake_tls:
-        files.put(name=f"tls/{name}", src=src, dest=f"{root}/tls/{name}", mode=mode, group=group)
+    for label, (name, src, mode) in zip(("the robot CA", "this host's certificate", "this host's key"), d.snake_tls):
+        files.put(name=f"tls: {label}", src=src, dest=f"{root}/tls/{name}", mode=mode, group=group)
 
 
 def _deps_env():
@@ -82,9 +82,15 @@ if action == "stage":
 elif action == "plan":
     _stage_common()
     _deps_env()
-    for rel_path, src in d.snake_files:
-        files.put(name=f"{rel_path} (against the current release)", src=src, dest=f"{root}/current/{rel_path}",
-                  mode="644")
+    # one loop over every host's file names, so that pyinfra's change table has one row per file
+    mine = dict(d.snake_files)
+    for rel_path in host.loop(d.snake_all_files):
+        if rel_path in mine:
+            files.put(name=f"{rel_path} (against the current release)", src=mine[rel_path],
+                      dest=f"{root}/current/{rel_path}", mode="644")
+        else:
+            files.file(name=f"{rel_path} (not on this host in the new release)", path=f"{root}/current/{rel_path}",
+                       present=False)
     server.shell(name=f"activate release {d.snake_release}", commands=[f"{hostctl} activate {d.snake_release}"])
 elif action == "activate":
     server.shell(name=f"activate release {d.snake_release}", commands=[f"{hostctl} activate {d.snake_release}"])

@@ -74,6 +74,7 @@ class Stage:
 
     def write(self) -> Path:
         hosts = []
+        every_file = sorted({rel for r in self.rendered.values() for rel in r.files})
         for name, host in sorted(self.inv.hosts.items()):
             files = []
             base = self.directory / "hosts" / name
@@ -95,7 +96,8 @@ class Stage:
                 "snake_root": host.install_dir, "snake_python": host.python,
                 "snake_manager": self.inv.service_manager, "snake_service_user": host.service_user,
                 "snake_hostctl": str(HOSTCTL), "snake_release": self.release,
-                "snake_archive": str(archive), "snake_files": files, "snake_tls": tls,
+                "snake_archive": str(archive), "snake_files": files, "snake_all_files": every_file,
+                "snake_tls": tls,
                 "snake_wheel": self.wheels.own.name, "snake_wheel_path": str(self.wheels.own),
                 "snake_deps": self.wheels.deps_hash,
                 "snake_requirements": self.wheels.pins(),
@@ -132,9 +134,11 @@ def _archive(path: Path, files: dict, marker: str, wheel: Path) -> None:
 def run(stage_dir: Path, inventory_py: Path, action: str, dry: bool = False, limit: list[str] | None = None,
         verbose: bool = False, timeout: float = 900.0, echo=None) -> subprocess.CompletedProcess:
     """One pyinfra CLI run of deploy/ops.py with ``snake_action=action``."""
-    argv = [sys.executable, "-m", "pyinfra", str(inventory_py), str(OPS), "-y", "--data", f"snake_action={action}"]
-    if dry:
-        argv.append("--dry")
+    argv = [sys.executable, "-m", "pyinfra", str(inventory_py), str(OPS), "--data", f"snake_action={action}"]
+    if dry:  # pyinfra's change detection, then stop: nothing is executed
+        argv += ["--dry", "--diff"]
+    else:
+        argv.append("-y")
     if action == "stage":
         argv.append("--no-wait")  # hosts are independent until activation
     if verbose:

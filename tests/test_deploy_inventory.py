@@ -299,3 +299,36 @@ def test_the_example_inventory_and_a_standby_render():
     rules = {r["id"]: r for r in access_control(inv)["rules"]}
     assert keys.head_shape("sea") in rules["publish-m0"]["key_exprs"]  # a standby may take over
     assert expected(inv)[:2] == ["head/head", "standby/standby"]
+
+
+def test_hostctl_under_systemd_installs_units_and_drives_systemctl(tmp_path, monkeypatch):
+    """The systemd path, with a recording stand-in for systemctl (no systemd as PID 1 here)."""
+    calls = tmp_path / "calls"
+    fake = tmp_path / "bin" / "systemctl"
+    fake.parent.mkdir()
+    fake.write_text(f"#!/bin/sh\necho \"$@\" >> {calls}\necho active\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake.parent}:{os.environ['PATH']}")
+    monkeypatch.setattr(hostctl, "SYSTEMD_DIR", str(tmp_path / "etc"))
+    (tmp_path / "etc").mkdir()
+    root = tmp_path / "snake"
+    for name, services in (("r1", ["snake-module@1.service", "snake-module@2.service"]),
+                           ("r2", ["snake-module@1.service"])):
+        rel = root / "releases" / name
+        (rel / "config").mkdir(parents=True)
+        (rel / "units").mkdir()
+        (rel / "config" / "host.json").write_text(json.dumps({"service_manager": "systemd", "services": services}))
+        (rel / "units" / "snake-module@.service").write_text(f"[Service]\nExecStart=/bin/true {name}\n")
+        (rel / "RELEASE").write_text("{}")
+    h = hostctl.Host(str(root))
+    hostctl.activate(h, "r1")
+    assert "r1" in (tmp_path / "etc" / "snake-module@.service").read_text()
+    calls.write_text("")
+    status = hostctl.activate(h, "r2")
+    assert "r2" in (tmp_path / "etc" / "snake-module@.service").read_text()
+    log = calls.read_text().splitlines()
+    assert log[:4] == ["stop snake-module@1.service snake-module@2.service", "daemon-reload",
+                       "disable snake-module@2.service", "enable snake-module@1.service"], log
+    assert log[4] == "restart snake-module@1.service" and status["services"] == {"snake-module@1.service": "active"}
+    hostctl.rollback(h)
+    assert "r1" in (tmp_path / "etc" / "snake-module@.service").read_text()

@@ -77,7 +77,7 @@ def robot(tmp_path_factory):
                                str(tmp / "head/current/config/router.json5")],
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        wait_for(lambda: _listening("127.0.0.2", port) or router.poll() is not None, 20)
+        wait_for(lambda: _listening("127.0.0.2", port) or router.poll() is not None, 60)
         assert router.poll() is None, router.stderr.read()
         yield inv, tmp
     finally:

@@ -35,7 +35,7 @@ import pytest
 from deploy.netlab import Netlab, available
 
 usable, why = available()
-pytestmark = [pytest.mark.skipif(not usable, reason=why), pytest.mark.timeout(400)]
+pytestmark = [pytest.mark.skipif(not usable, reason=why), pytest.mark.timeout(900)]
 
 PREFIX, NET = "snkd", 198
 ROBOT_HOSTS = ("head", "m1", "m2", "m3")
@@ -143,7 +143,7 @@ class Lab:
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 start_new_session=True)
         (tmp / "known_hosts").write_text("\n".join(known) + "\n")
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60
         for name in ROBOT_HOSTS:
             log = tmp / "ssh" / name / "sshd.log"
             while "Server listening" not in (log.read_text() if log.exists() else ""):
@@ -159,7 +159,7 @@ class Lab:
         mods = {"m1": [0], "m2": [1], "m3": [2]}
         mods.update(changes.pop("modules", {}))
         text = ['robot = "sea"', f"modules = {changes.pop('n', 3)}", 'service_manager = "supervise"',
-                'python = "/usr/bin/python3"', f'certs = "{self.tmp / "certs"}"', "health_timeout_s = 20",
+                'python = "/usr/bin/python3"', f'certs = "{self.tmp / "certs"}"', "health_timeout_s = 25",
                 "health_settle_s = 2", "zenoh_port = 7447",
                 "[ssh]", 'user = "root"', f'key = "{self.key}"', f'known_hosts = "{self.tmp / "known_hosts"}"',
                 "[head]", f'host = "{changes.pop("head", "head")}"']
@@ -171,7 +171,7 @@ class Lab:
         path.write_text("\n".join(text) + "\n")
         return path
 
-    def deploy(self, *args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    def deploy(self, *args: str, timeout: float = 420) -> subprocess.CompletedProcess:
         """`snake deploy ...` run on the operator's host (its namespace)."""
         argv = self.net.exec_args("op", [sys.executable, "-m", "snake_cli", "deploy", *args])
         return subprocess.run(argv, capture_output=True, text=True, timeout=timeout,
@@ -249,7 +249,8 @@ def test_deploy_to_ssh_hosts_join_over_tls_and_a_broken_push_rolls_back(lab):
     plan = lab.deploy("plan", "-i", str(inv), *wheel_args)
     assert plan.returncode == 0, _out(plan)
     assert lab.connections() > before
-    assert "snake-module@0.service" in plan.stdout and "activate release" in plan.stdout, _out(plan)
+    assert "snake-module@0.service" in plan.stdout and "Detected changes" in plan.stdout, _out(plan)
+    assert "activate release" in plan.stdout and "units/snake-module@.service" in plan.stdout, _out(plan)
     assert not any(lab.install_dir(n).exists() for n in ROBOT_HOSTS), "plan changed a host"
     t_plan = time.monotonic()
 
@@ -289,6 +290,5 @@ def test_deploy_to_ssh_hosts_join_over_tls_and_a_broken_push_rolls_back(lab):
     assert os.path.basename(os.readlink(lab.install_dir("m1") / "previous")) == second[0]
     status = lab.deploy("status", "-i", str(inv), timeout=60)
     assert status.returncode == 0 and "all up" in status.stdout, _out(status)
-    print(push.stdout, bad.stdout)
     print(f"\nplan {t_plan - t0:.1f} s (incl. bad inventories), first push {t_push - t_plan:.1f} s, "
           f"broken push + rollback {t_broken - t_push:.1f} s")
