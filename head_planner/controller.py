@@ -25,7 +25,7 @@ _SPATIAL = frozenset({"amplitude", "omega_s"})
 _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "serpenoid": (ShapeParams, {"basis": "global", "compliant": frozenset()}),
     "amp": (ShapeParams, {"basis": "halfwave", "compliant": frozenset({"amplitude"}), "steepness": 23.5}),
-    "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL, "steepness": 71.3}),
+    "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL, "steepness": 40.9}),
     "amp-wave-phase": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL | {"phase"}}),
     "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}}),
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0}),

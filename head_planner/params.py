@@ -42,10 +42,10 @@ class ShapeParams:
     compliant: frozenset = frozenset({"amplitude", "omega_s", "phase"})
     # Tuned on seeds 0-7 by `snake bench tune` (README, "Tuning"): amp-wave-phase's values.
     amplitude_gains: Admittance = Admittance(mass=0.00747, damping=0.163, stiffness=0.965)
-    omega_s_gains: Admittance = Admittance(mass=0.00546, damping=0.0924, stiffness=0.353)
-    phase_gains: Admittance = Admittance(mass=0.0133, damping=0.0731, stiffness=0.120)
+    omega_s_gains: Admittance = Admittance(mass=0.206, damping=0.934, stiffness=0.589)
+    phase_gains: Admittance = Admittance(mass=14.4, damping=73.1, stiffness=1.64)
     offset_gains: Admittance = Admittance(mass=0.1, damping=1.0, stiffness=5.0)
-    steepness: float = 21.8  # m of eq. (11), per body length
+    steepness: float = 25.5  # m of eq. (11), per body length
     gaussian_width: float = 0.5  # ψ of eq. (10), as a fraction of a half-wave
     omega_s_bounds: tuple = (math.pi, 6 * math.pi)
     amplitude_bounds: tuple = (0.0, math.pi / 2)

@@ -12,6 +12,9 @@ from head_planner.shape import nominal_serpenoid
 from head_planner.shape_state import initial_shape_state
 
 SHAPE_CONTROLLERS = [n for n in CONTROLLER_NAMES if not n.startswith("cpg") and n != "serpenoid"]
+#: Gains for the mechanism tests, independent of the values tuned for the pegs.
+FIG_GAINS = {"omega_s_gains": {"mass": 0.015, "damping": 0.11, "stiffness": 0.2},
+             "phase_gains": {"mass": 0.25, "damping": 1.5, "stiffness": 1.0}}
 
 
 def reference_solution(gains, force, duration, steps=200_000):
@@ -65,7 +68,7 @@ def test_unforced_setpoints_are_eq1(name, joint_s):
 
 def test_constant_push_gives_steady_offset_then_returns_fig1(joint_s):
     """A held push on every joint bends ωs by τ'/Kσ; released, it returns to nominal."""
-    params = controller_params("central", {"compliant": ["omega_s"]})
+    params = controller_params("central", {"compliant": ["omega_s"], **FIG_GAINS})
     state = initial_shape_state(params, joint_s, 0.0)
     dt = 0.005
     from head_planner.shape import shape_force, shape_jacobian
@@ -91,7 +94,7 @@ def test_offset_equals_force_over_stiffness_when_the_force_is_constant(joint_s):
 
 @pytest.mark.parametrize("name", ["amp-wave-phase", "central"])
 def test_phase_winds_up_under_held_push_and_unwinds_fig4(name, joint_s):
-    params = controller_params(name, initial_phase=0.2)
+    params = controller_params(name, FIG_GAINS, initial_phase=0.2)
     state = initial_shape_state(params, joint_s, 0.0)
     dt = 0.005
     deviation = []

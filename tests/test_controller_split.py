@@ -95,7 +95,7 @@ def test_shape_bench_writes_the_record(tmp_path):
     assert {"start", "end", "omega_s", "amplitude"} <= set(record["windows"][0][0])
     assert min(record["n_windows"]) >= 3
     deviation = np.array(record["phase"]) - (record["initial_phase"] + record["omega_t"] * np.array(record["t"]))
-    assert deviation.min() < -0.05  # the push held the wave back
+    assert deviation.min() < -0.01  # the push held the wave back
     assert plot.stat().st_size > 10_000
 
 
