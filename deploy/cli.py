@@ -232,6 +232,9 @@ def cmd_status(args) -> int:
         for name, procs in sorted(snap["hosts"].items()):
             states = ", ".join(f"{p} {'up' if up else 'DOWN'}" for p, up in procs.items())
             print(f"{name:12s} {inv.hosts[name].address:16s} {states}")
+        for sender, view in sorted(snap["heads"].items()):
+            print(f"head {sender!r} ({'active' if view['active'] else 'standby'}, epoch {view['epoch']}) counts modules "
+                  f"{view['alive']} alive{' (degraded)' if view['degraded'] else ''}")
         print("all up" if not snap["missing"] else f"missing: {', '.join(snap['missing'])}")
     return 0 if not snap["missing"] else 1
 

@@ -107,14 +107,25 @@ def wait_healthy(inv: Inventory, timeout: float | None = None, settle: float | N
 
 
 def snapshot(inv: Inventory, timeout: float = 2.0) -> dict:
-    """The tokens alive now (liveliness query), by host: for `snake deploy status`."""
+    """The tokens alive now (liveliness query), by host, and each head's own view (its HeadStatus)."""
+    from transport.messages import HeadStatus
+    from transport.session import Decoded, Decoder, latest_per_key_subscriber
+    heads = {}
     with operator_session(inv) as session:
+        status = Decoded(latest_per_key_subscriber(session, keys.head_status(inv.robot)),
+                         Decoder(inv.robot, HeadStatus))
         alive = set()
         for reply in session.liveliness().get(keys.all_alive(inv.robot), timeout=timeout):
             if reply.ok is not None:
                 name = _token_name(inv.robot, str(reply.ok.key_expr))
                 if name:
                     alive.add(name)
+        deadline = time.monotonic() + min(timeout, 1.0)  # HeadStatus comes at about 10 Hz
+        while time.monotonic() < deadline and not heads:
+            time.sleep(0.05)
+            for msg in status.take(time.monotonic()).values():
+                heads[msg.sender] = {"active": msg.active, "epoch": msg.epoch, "alive": list(msg.alive),
+                                     "degraded": msg.degraded}
     rows = {}
     for name, host in inv.hosts.items():
         procs = {}
@@ -127,4 +138,5 @@ def snapshot(inv: Inventory, timeout: float = 2.0) -> dict:
         rows[name] = procs
     if "head/standby" in alive:
         alive.add("standby/standby")
-    return {"alive": sorted(alive), "hosts": rows, "missing": [t for t in expected(inv) if t not in alive]}
+    return {"alive": sorted(alive), "hosts": rows, "missing": [t for t in expected(inv) if t not in alive],
+            "heads": heads}

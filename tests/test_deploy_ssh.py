@@ -265,6 +265,9 @@ def test_deploy_to_ssh_hosts_join_over_tls_and_a_broken_push_rolls_back(lab):
     snap = json.loads(status.stdout)
     assert snap["missing"] == [] and {"head/head", "module/0", "module/1", "module/2"} <= set(snap["alive"]), snap
     assert snap["hosts"]["m2"] == {"module/1": True}
+    # the head itself hears the modules through the router: its HeadStatus counts the pitch module 1 by its
+    # token (the active joints 0 and 2 also need fresh encoder-based feedback, and these hosts have no motors)
+    assert snap["heads"]["head"]["active"] and 1 in snap["heads"]["head"]["alive"], snap
     release = lab.install_dir("m1") / "releases" / first["m1"]
     probe = subprocess.run([str(release / "venv/bin/python"), "-c",
                             "import importlib.util as u, zenoh, numpy, modules.process;"
