@@ -38,7 +38,7 @@ def test_module_killed_frozen_partitioned_is_dropped_and_rejoins(tmp_path):
     kill, freeze, cut = fault(row, "kill_restart"), fault(row, "freeze"), fault(row, "partition")
     # targets: detection <= 100 ms (asserted with margin), rejoin <= 1 s
     assert kill["detection_ms"] is not None and kill["detection_ms"] <= 250, kill
-    assert kill["drop_reason"] == "token"
+    assert kill["drop_reason"] in ("token", "age"), kill  # whichever the head noticed first
     assert freeze["detection_ms"] is not None and freeze["detection_ms"] <= 250, freeze
     assert cut["detection_ms"] is not None and cut["detection_ms"] <= 250, cut
     assert kill["recovery_ms"] is not None and kill["recovery_ms"] <= 2500, kill
