@@ -112,20 +112,29 @@ def _summary(inv, rendered) -> str:
     return "\n".join(lines)
 
 
+def _new_release(args, work: Path, inv, rendered):
+    """Wheels, release id and Stage of the release to push from this tree, or None (reported)."""
+    from deploy.remote import Stage, release_id
+    wheels = _wheels(args, work)
+    if wheels is None:
+        return None
+    release = release_id(wheels.own)
+    print(_summary(inv, rendered))
+    return wheels, release, Stage(work, inv, rendered, wheels, release)
+
+
 def cmd_plan(args) -> int:
-    from deploy.remote import RemoteError, Stage, release_id, run
+    from deploy.remote import RemoteError, run
     inv, rendered = _load(args.inventory)
     if inv is None or not _check_certs(inv):
         return 2
     with tempfile.TemporaryDirectory(prefix="snake-deploy-") as tmp:
         work = Path(tmp)
-        wheels = _wheels(args, work)
-        if wheels is None:
+        new = _new_release(args, work, inv, rendered)
+        if new is None:
             return 2
-        release = release_id(wheels.own)
-        print(_summary(inv, rendered))
+        wheels, release, stage = new
         print(f"would stage and activate release {release} ({wheels.own.name}, deps {wheels.deps_hash})")
-        stage = Stage(work, inv, rendered, wheels, release)
         try:
             proc = run(work, stage.write(), "plan", dry=True, verbose=args.verbose)
         except RemoteError as exc:
@@ -169,19 +178,17 @@ def _health(inv, label: str):
 
 
 def cmd_push(args) -> int:
-    from deploy.remote import Stage, release_id
     inv, rendered = _load(args.inventory)
     if inv is None or not _check_certs(inv):
         return 2
     with tempfile.TemporaryDirectory(prefix="snake-deploy-") as tmp:
         work = Path(tmp)
-        wheels = _wheels(args, work)
-        if wheels is None:
+        new = _new_release(args, work, inv, rendered)
+        if new is None:
             return 2
-        release = release_id(wheels.own)
-        print(_summary(inv, rendered))
+        wheels, release, stage = new
         print(f"release {release}: {wheels.own.name} + {len(wheels.deps)} dependency wheels (deps {wheels.deps_hash})")
-        inv_py = Stage(work, inv, rendered, wheels, release).write()
+        inv_py = stage.write()
         if not _phase(work, inv_py, "stage", args.verbose, f"stage {release} on {len(inv.hosts)} hosts"):
             print("nothing was switched: every host still runs its current release")
             return 1

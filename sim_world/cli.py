@@ -8,24 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+from deploy.args import json_object, positive
 from sim_world.pegs import PEG_KINDS, PegParams
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _overrides(text: str) -> dict:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise argparse.ArgumentTypeError(f"not JSON: {err}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError("must be a JSON object")
-    return value
 
 
 def _trial_parser(prog: str) -> argparse.ArgumentParser:
@@ -33,10 +17,10 @@ def _trial_parser(prog: str) -> argparse.ArgumentParser:
     parser.add_argument("--controller", required=True, help="controller name (head_planner.controller)")
     parser.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
     parser.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
-    parser.add_argument("--spacing", type=_positive, default=None,
+    parser.add_argument("--spacing", type=positive, default=None,
                         help="peg spacing, m (lattice spacing, or irregular mean spacing)")
-    parser.add_argument("--duration", type=_positive, default=120.0, help="time limit, s of simulated time")
-    parser.add_argument("--overrides", type=_overrides, default=None, help="controller parameters, JSON object")
+    parser.add_argument("--duration", type=positive, default=120.0, help="time limit, s of simulated time")
+    parser.add_argument("--overrides", type=json_object, default=None, help="controller parameters, JSON object")
     parser.add_argument("--json", type=Path, default=None, help="write the result here")
     parser.add_argument("--plot", type=Path, default=None, help="write a top-view PNG here")
     parser.add_argument("--mode", choices=("inprocess", "lockstep", "realtime"), default="inprocess",
@@ -125,7 +109,7 @@ def bench_world_main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="snake bench world", description=bench_world_main.__doc__)
     parser.add_argument("--controller", default="amp-wave-phase")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--duration", type=_positive, default=120.0)
+    parser.add_argument("--duration", type=positive, default=120.0)
     parser.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
     args = parser.parse_args(argv)
     trial_args = _trial_parser("snake bench world").parse_args(
