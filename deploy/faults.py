@@ -448,6 +448,21 @@ def _first(events, what, after, **match):
     return None
 
 
+def time_in_status(events: list, status: str, t_end: float) -> float:
+    """Seconds a module spent in ``status`` before ``t_end`` (from its status-change events)."""
+    total, since = 0.0, None
+    for e in events:
+        if e["event"] != "status" or e["t"] >= t_end:
+            continue
+        if e["status"] == status and since is None:
+            since = e["t"]
+        elif e["status"] != status and since is not None:
+            total, since = total + e["t"] - since, None
+    if since is not None and t_end != float("inf"):
+        total += t_end - since
+    return total
+
+
 def _ms(t, since):
     return None if t is None or since is None else round(1e3 * (t - since), 1)
 
@@ -489,6 +504,8 @@ def analyse(out: dict, baseline: dict | None = None) -> dict:
     modules = {i: ev.get(f"m{i}", []) for i in range(sc["modules"])}
     row["modules_safe_stopped"] = sorted(i for i in active if any(
         e["event"] == "status" and e["status"] == "safe_stop" and e["t"] < t_end for e in modules[i]))
+    row["safe_stop_s"] = {i: round(time_in_status(modules[i], "safe_stop", t_end), 3)
+                          for i in row["modules_safe_stopped"]}
     heads = [n for n in ("head", "standby") if n in ev]
     row["head_drops"] = sum(1 for n in heads for e in ev[n] if e["event"] == "module_dropped" and e["t"] < t_end)
     row["takeovers"] = sum(1 for n in heads for e in ev[n] if e["event"] == "takeover" and e["t"] < t_end)

@@ -92,3 +92,13 @@ def test_events_round_trip_through_a_log(caplog):
         log.info("an ordinary line")
     events = parse_events(caplog.text)
     assert events == [{"t": 12.5, "event": "takeover", "epoch": 2}]
+
+
+def test_time_in_status_sums_the_intervals_and_counts_an_open_one_to_the_end():
+    from deploy.faults import time_in_status
+
+    ev = [{"event": "status", "status": "ok", "t": 0.0}, {"event": "status", "status": "safe_stop", "t": 1.0},
+          {"event": "epoch", "t": 1.1}, {"event": "status", "status": "ok", "t": 1.3},
+          {"event": "status", "status": "safe_stop", "t": 2.0}, {"event": "status", "status": "ok", "t": 9.0}]
+    assert abs(time_in_status(ev, "safe_stop", 2.5) - 0.8) < 1e-12  # the change at 9 s is after the end
+    assert time_in_status(ev, "dead_reckoning", 2.5) == 0.0

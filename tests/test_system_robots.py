@@ -8,7 +8,7 @@ from sim_world.trial import TrialConfig, run_trial
 from systemrun import ROOT, finish, start
 from test_system_lockstep import assert_same
 from transport.config import free_tcp_endpoint
-from transport.testing import kill_group, spawn_python
+from transport.testing import kill_group, read_line, spawn_python
 
 SMALL = RobotParams(n_modules=6)
 
@@ -39,7 +39,8 @@ from transport.config import SessionSettings, build_config
 robot, hub = sys.argv[1], sys.argv[2]
 payloads = [b"\xc1 not msgpack", b"", b"\x81", msgpack.packb([1, 2, 3]), msgpack.packb({"_msg": "Nope", "_v": 1}),
             msgpack.packb({"_msg": "MotorCommand", "_v": 9}), b"\x00" * 20000]
-with ts.open_session(build_config(SessionSettings(robot=robot, hub=hub))) as s:
+# the injector serves the hub, so it is on the network before the run begins
+with ts.open_session(build_config(SessionSettings(robot=robot, hub=hub, serve_hub=True))) as s:
     pubs = [ts.declare_control_publisher(s, k) for k in protocol.concrete_keys(robot, 6)]
     print("ready", flush=True)
     n = 0
@@ -56,7 +57,8 @@ def test_malformed_messages_on_every_key_are_rejected_and_the_run_goes_on(tmp_pa
     hub = free_tcp_endpoint()
     injector = spawn_python(INJECTOR, ["robot-c", hub], cwd=str(ROOT))
     try:
-        path, proc = run(tmp_path, "robot-c", "--seed", "7", "--duration", "2", "--hub", hub)
+        assert read_line(injector, 30) == "ready"
+        path, proc = run(tmp_path, "robot-c", "--seed", "7", "--duration", "2", "--hub", hub, "--join")
         code, _, err = finish(proc, 150)
     finally:
         kill_group(injector)
