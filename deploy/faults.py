@@ -493,6 +493,7 @@ def analyse(out: dict, baseline: dict | None = None) -> dict:
            "rejected": 0, "rejected_by_reason": {}, "max_abs_command": dist.get("max_abs_command"),
            "within_limits": None if not dist else dist.get("max_abs_command", 0.0) <= JOINT_LIMIT + 1e-9,
            "stale_commands": sum(dist.get("stale_commands", {}).values()) if dist else None,
+           "superseded": dist.get("superseded"),
            "crashes": out["crashes"], "slow_exits": out.get("slow_exits", []), "faults": []}
     for events in ev.values():  # every process's own count, at its exit
         for e in events:

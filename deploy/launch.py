@@ -27,6 +27,10 @@ from deploy.graph import Graph, Node, RunOptions, build_graph, to_json
 
 STOP_GRACE = 5.0  # s between SIGTERM and SIGKILL
 STATUS_PERIOD = 0.5  # s
+#: Above this many modules the processes are Zenoh clients of the launcher's router session
+#: (a star) instead of a full peer mesh: 72 peers make ~2,700 links and did not start in
+#: 276 s; as clients they started in 12 s (README, "Benchmarks of the distributed loop").
+STAR_ABOVE = 24
 
 
 def resolve(command: tuple[str, ...]) -> list[str]:
@@ -58,11 +62,12 @@ class Supervisor:
     hub: str
     log_dir: Path
     extra: dict = field(default_factory=dict)  # node name -> extra argv
+    common: list = field(default_factory=list)  # extra argv of every node
     running: dict = field(default_factory=dict)  # name -> Running
     events: list = field(default_factory=list)  # (time, name, what) for the record
 
     def start(self, node: Node, restarts: int = 0) -> Running:
-        argv = resolve(node.command) + ["--hub", self.hub] + self.extra.get(node.name, [])
+        argv = resolve(node.command) + ["--hub", self.hub] + self.common + self.extra.get(node.name, [])
         env = dict(os.environ, PYTHONUNBUFFERED="1", **node.env)
         log_path = self.log_dir / f"{node.name}.log"
         with open(log_path, "a") as log:
@@ -238,8 +243,11 @@ def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None
     stop = StopFlag().install()
     if join and not hub:
         raise ValueError("join needs the hub's endpoint")
-    conf = build_config(SessionSettings(robot=options.robot, hub=hub, serve_hub=not join))
-    sup = Supervisor(hub, log_dir, extra={"world": world_extra})
+    star = options.modules > STAR_ABOVE and not join
+    conf = build_config(SessionSettings(robot=options.robot, hub=hub, serve_hub=not join,
+                                        mode="router" if star else None))
+    sup = Supervisor(hub, log_dir, extra={"world": world_extra},
+                     common=["--zenoh-mode", "client"] if star else [])
     code, progress, seen = 1, None, []
     tty = show_status and sys.stderr.isatty()
     with open_session(conf) as session:

@@ -40,8 +40,10 @@ class ShapeParams:
     wave: WaveParams = field(default_factory=WaveParams)
     basis: str = "halfwave"
     compliant: frozenset = frozenset({"amplitude", "omega_s", "phase"})
-    # Tuned on seeds 0-7 by `snake bench tune` (README, "Tuning"): amp-wave-phase's values.
-    amplitude_gains: Admittance = Admittance(mass=0.00747, damping=0.163, stiffness=0.965)
+    # Tuned on seeds 0-7 by `snake bench tune` (README, "Tuning"): amp-wave-phase's values. The
+    # amplitude's: K = 3 with the loop through the SEA spring at ωn = 6 rad/s, ζ = 1 (third round:
+    # the searched 0.00747, 0.163, 0.965 closed a 10 Hz loop with ζ 0.17 and shook the body).
+    amplitude_gains: Admittance = Admittance(mass=0.917, damping=11.0, stiffness=3.0)
     omega_s_gains: Admittance = Admittance(mass=0.206, damping=0.934, stiffness=0.589)
     phase_gains: Admittance = Admittance(mass=14.4, damping=73.1, stiffness=1.64)
     offset_gains: Admittance = Admittance(mass=0.1, damping=1.0, stiffness=5.0)

@@ -10,7 +10,9 @@ writes the command and feedback. Two waiting policies around the same update:
   ``--input-timeout`` without the missing ones (then the policy dead-reckons
   or holds). While waiting, the last outputs are re-sent every ``--resend`` s,
   so a message lost at start-up cannot stall the run.
-- realtime: a fixed-rate loop on the wall clock with the newest inputs. An
+- realtime: on the wall clock, reacting to its inputs: a new encoder frame
+  gives a motor command at once, a new head state a feedback at once, and
+  with neither for 1.5 periods the module updates on its own clock. An
   input's age is judged from its sender's stamp (transport.staleness.DelayBaseline),
   not from when it was read, so a module resumed after SIGSTOP, or one whose
   link delivers a backlog, never acts on the seconds-old samples it reads
@@ -43,7 +45,7 @@ from transport.inbox import Delivery, Inbox
 from transport.liveliness import declare_alive
 from transport.messages import TORQUE_LIMIT, TWO_PI, ModuleFeedback, NeighborPhase, ShapeState
 from transport.rejections import RejectionCounter
-from transport.runtime import FixedRate, RateMeter, StopFlag, log_event, setup_logging
+from transport.runtime import RateMeter, StopFlag, log_event, setup_logging
 from transport.schema import INCONSISTENT, encode
 from transport.staleness import Baselines
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
@@ -148,10 +150,23 @@ class ModuleProcess:
                 self.rx.add_neighbor(msg, self.delays.arrival(("neighbor", msg.index), msg.stamp, now))
 
     # -- output -------------------------------------------------------------------
-    def publish(self, reading, inputs: core.Inputs, out: core.Outputs, tick: int, now: float) -> None:
+    def publish(self, reading, inputs: core.Inputs, out: core.Outputs, tick: int, now: float,
+                command: bool = True, feedback: bool = True) -> None:
+        """The motor command and/or the feedback (with the CPG phase) of one update."""
         shape = inputs.shape
         t = inputs.t
-        self.hw.write(out.motor_angle, out.mode, t, tick)
+        if command:
+            self.hw.write(out.motor_angle, out.mode, t, tick)
+        if feedback:
+            self._send_feedback(reading, out, shape, tick, t, now)
+        if out.status != self.logged_status:
+            self.log.info("status %s at t=%.3f s (tick %d)%s", out.status, t, tick,
+                          f", motor {out.mode}" if out.mode != "position" else "")
+            log_event(self.log, "status", now, index=self.spec.index, status=out.status, mode=out.mode,
+                      previous=self.logged_status, shape_epoch=shape.epoch if shape is not None else 0)
+            self.logged_status = out.status
+
+    def _send_feedback(self, reading, out: core.Outputs, shape, tick: int, t: float, now: float) -> None:
         self.seq["feedback"] += 1
         fb = ModuleFeedback(
             robot=self.robot, index=self.spec.index, stamp=now, seq=self.seq["feedback"], tick=tick, t=t,
@@ -172,12 +187,6 @@ class ModuleProcess:
         if self.first_feedback:
             self.first_feedback = False
             log_event(self.log, "first_feedback", now, index=self.spec.index)
-        if out.status != self.logged_status:
-            self.log.info("status %s at t=%.3f s (tick %d)%s", out.status, t, tick,
-                          f", motor {out.mode}" if out.mode != "position" else "")
-            log_event(self.log, "status", now, index=self.spec.index, status=out.status, mode=out.mode,
-                      previous=self.logged_status, shape_epoch=fb.shape_epoch)
-            self.logged_status = out.status
 
     def resend(self, now: float) -> None:
         """The last tick's messages again, with new sequence numbers (duplicates of a tick are ignored)."""
@@ -285,26 +294,45 @@ def _lockstep_neighbors(p: ModuleProcess, k: int, initial: dict | None):
 
 # -- realtime -------------------------------------------------------------------------
 def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
-    """Fixed rate on the wall clock, newest inputs, ages from their arrival times."""
+    """React to inputs on the wall clock; ages from the senders' stamps (module docstring).
+
+    A new encoder frame -> update and send the motor command at once (encoder -> command);
+    a new ShapeState -> update and send the feedback at once (the head's fan-in). With
+    neither for 1.5 periods, update on the own clock and send both, so dead reckoning and
+    the safe stop still follow the input ages. Outputs are never re-sent for inputs already
+    acted on. A CPG oscillator integrates one period per update, so CPG modules act on
+    encoder frames and the timer only (the world's frames come once per period).
+    """
     spec = p.spec
-    clock = FixedRate(spec.dt)
-    start = time.monotonic()
+    fallback = 1.5 * spec.dt
+    start = last_act = last_wake = time.monotonic()
     neighbor_timeout = spec.deadlines.shape_grace
+    used_shape, used_tick, timer_acts = None, None, 0
     while not stop:
-        late = clock.wait(stop)
-        if stop:
-            break
+        d = p.inbox.get(min(0.1, max(0.0, last_act + fallback - time.monotonic())))
         now = time.monotonic()
-        if late > RESUME_GAP:  # frozen (SIGSTOP) or starved: what waits in the inbox is old
-            log_event(p.log, "resumed", now, index=spec.index, gap=late)
+        if now - last_wake > RESUME_GAP:  # frozen (SIGSTOP) or starved: what waits in the inbox is old
+            log_event(p.log, "resumed", now, index=spec.index, gap=now - last_wake)
+        last_wake = now
+        if d is not None:
+            p.dispatch(d, now)
         for d in p.inbox.drain():
             p.dispatch(d, now)
         reading = p.hw.peek()
         if reading is None:
+            last_act = now
             continue  # nothing to measure yet: no command, no feedback
+        entry = p.rx.newest_shape if spec.is_active else None
+        shape_id = (entry[0].sender, entry[0].epoch, entry[0].seq) if entry is not None else None
+        new_shape = shape_id is not None and shape_id != used_shape and not spec.is_cpg
+        new_frame = reading.tick != used_tick
+        timer = now - last_act >= fallback
+        if not (new_shape or new_frame or timer):
+            continue
+        timer_acts += not (new_shape or new_frame)
         shape, shape_age, shape_t = None, math.inf, now - start
-        if spec.is_active and p.rx.newest_shape is not None:
-            shape, arrived = p.rx.newest_shape
+        if entry is not None:
+            shape, arrived = entry
             shape_age = now - arrived
             shape_t = shape.t + shape_age  # the head's time base, carried forward locally
         nbs = []
@@ -315,10 +343,14 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
                              shape=shape, shape_age=shape_age, encoder_age=now - reading.fresh_at,
                              previous=nbs[0], following=nbs[1])
         p.state, out = core.update(spec, p.state, inputs)
-        p.rate.tick(now)
+        command = new_frame or timer
+        if command:
+            p.rate.tick(now)  # the control rate: motor commands per second
         # the world tick of the reading used: the world refuses a position command made from old encoders
-        p.publish(reading, inputs, out, reading.tick, now)
-    p.missed_ticks = clock.missed
+        feedback = new_shape or timer or spec.is_cpg or not spec.is_active
+        p.publish(reading, inputs, out, reading.tick, now, command=command, feedback=feedback)
+        used_shape, used_tick, last_act = shape_id, reading.tick, now
+    p.missed_ticks = timer_acts
 
 
 # -- entry point ----------------------------------------------------------------------

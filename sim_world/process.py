@@ -60,6 +60,7 @@ class WorldLink:
         self.seq = 0
         self.frame: tuple | None = None  # (tick, t, motor, output) of the last frame, for re-sending
         self.newest: dict[int, MotorCommand] = {}
+        self.superseded = 0  # realtime: older samples of a key not decoded because a newer one was valid
         self.token = declare_alive(session, robot, "world", "world")
 
     def publish(self, tick: int, t: float, motor, output, now: float) -> None:
@@ -73,16 +74,40 @@ class WorldLink:
                                                n_modules=self.n, motor_angle=motor, output_angle=output)))
         self.clock_pub.put(encode(ClockTick(robot=self.robot, stamp=now, seq=self.seq, tick=tick, t=t, dt=self.dt)))
 
-    def collect(self, timeout: float) -> list[MotorCommand]:
+    def collect(self, timeout: float, newest_only: bool = False) -> list[MotorCommand]:
+        """The commands that came (waiting at most ``timeout`` s for the first).
+
+        ``newest_only`` (realtime, where the newest command wins): per key, decode from the
+        newest sample back to the first valid one and count the older ones as superseded,
+        so a backlog after a stall or a flood costs one decode per key, not one per sample.
+        """
         first = self.inbox.get(timeout)
         now = time.monotonic()
         self.watcher.poll(now)
+        deliveries = ([first] if first is not None else []) + self.inbox.drain()
+        if newest_only and len(deliveries) > 1:
+            return self._newest_valid(deliveries, now)
         got = []
-        for d in ([first] if first is not None else []) + self.inbox.drain():
+        for d in deliveries:
             msg = self.decoder.decode(d.raw, now)
             if msg is not None and msg.index < self.n:
                 self.newest[msg.index] = msg
                 got.append(msg)
+        return got
+
+    def _newest_valid(self, deliveries: list, now: float) -> list[MotorCommand]:
+        by_key: dict[str, list] = {}
+        for d in deliveries:
+            by_key.setdefault(d.raw.key, []).append(d)
+        got = []
+        for samples in by_key.values():
+            for k in range(len(samples) - 1, -1, -1):
+                msg = self.decoder.decode(samples[k].raw, now)
+                if msg is not None and msg.index < self.n:
+                    self.newest[msg.index] = msg
+                    got.append(msg)
+                    self.superseded += k
+                    break
         return got
 
     def present(self) -> tuple[set[int], bool]:
@@ -163,7 +188,7 @@ class RealtimeSource:
             return None
         now = time.monotonic()
         self.link.publish(tick, enc.t, enc.motor, enc.output, now)
-        for msg in self.link.collect(0.0):
+        for msg in self.link.collect(0.0, newest_only=True):
             if msg.mode == "position" and tick - msg.tick > self.stale_ticks:
                 self.stale[msg.index] = self.stale.get(msg.index, 0) + 1
                 if self.log is not None and now - self._stale_logged.get(msg.index, -1e9) > 0.5:
@@ -300,9 +325,10 @@ def main(argv: list[str] | None = None) -> int:
                           "stopped": bool(stop)}
     if isinstance(source, RealtimeSource):
         out["distributed"].update(missed_ticks=source.clock.missed, stale_commands=source.stale,
-                                  max_abs_command=source.max_abs_command, modes_applied=source.modes)
+                                  max_abs_command=source.max_abs_command, modes_applied=source.modes,
+                                  superseded=link.superseded)
     log_event(log, "stopped", rejected=out["distributed"]["rejected"],
-              **{k: out["distributed"][k] for k in ("missed_ticks", "stale_commands", "max_abs_command")
+              **{k: out["distributed"][k] for k in ("missed_ticks", "stale_commands", "max_abs_command", "superseded")
                  if k in out["distributed"]})
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
