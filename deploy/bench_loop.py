@@ -44,6 +44,7 @@ import time
 from pathlib import Path
 
 from deploy.bench_probe import ENV as PROBE_ENV
+from deploy.launch import STAR_ABOVE
 
 STOP_GRACE = 10.0  # s: the probes write their records after SIGTERM
 TARGETS = {
@@ -273,7 +274,7 @@ def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
     period = 1.0 / spec.rate
     load_before = load()
     sup = Supervisor(hub, log_dir, extra=extra)
-    out = {"kind": spec.kind, "modules": spec.modules, "rate_hz": spec.rate, "seconds": spec.seconds,
+    out = {"kind": spec.kind, "topology": "star" if spec.client_mode else "mesh", "modules": spec.modules, "rate_hz": spec.rate, "seconds": spec.seconds,
            "warmup_s": spec.warmup, "load_before": load_before}
     session = zenoh.open(conf)
     t_start = time.monotonic()
@@ -420,7 +421,8 @@ def _f(v, fmt="{:.2f}"):
 def run_row(r: dict) -> str:
     fi, ec = r["fanin"], r["encoder_to_command"]
     sk = r["skipped_ticks"]
-    kind = r["kind"] + (" (world ended early)" if r.get("died_during_run") else "")
+    kind = r["kind"] + (" (star)" if r.get("topology") == "star" else "") + \
+        (" (world ended early)" if r.get("died_during_run") else "")
     return (f"| {kind} | {r['modules']} | {r['rate_hz']:.0f} | {_f(fi['ms']['p50'])} | {_f(fi['ms']['p99'])} | "
             f"{_f(fi['ms']['max'])} | {_f(_pct100(fi['missed_share']), '{:.2f}')} | "
             f"{_f(ec['ms']['p50'])} | {_f(ec['ms']['p99'])} | {_f(ec['ms']['max'])} | "
@@ -613,7 +615,7 @@ def loop_main(argv: list[str] | None = None) -> int:
             for kind in kinds:
                 spec = RunSpec(kind, args.modules, rate, args.seconds, args.warmup, args.controller,
                                pegs=args.pegs, module_wrapper=args.module_wrapper, zenoh_config=args.zenoh_config,
-                               client_mode=args.client_mode)
+                               client_mode=args.client_mode or args.modules > STAR_ABOVE)
                 _say(f"bench loop: {kind}, {args.modules} modules, {rate:.0f} Hz, {args.seconds:.0f} s "
                      f"(load {load()[0]:.1f})")
                 r = _attempt(result, spec, root / f"{kind}-{rate:.0f}hz-{args.modules}-{rep}")
@@ -648,7 +650,7 @@ def scale_main(argv: list[str] | None = None) -> int:
             _say(f"bench scale: {kind}, {m} modules, {args.rate:.0f} Hz, {args.seconds:.0f} s (load {load()[0]:.1f})")
             spec = RunSpec(kind, m, args.rate, args.seconds, args.warmup, args.controller, seed=args.seed,
                            pegs=args.pegs, startup_timeout=60.0 + 3.0 * m, module_wrapper=args.module_wrapper,
-                           zenoh_config=args.zenoh_config, client_mode=args.client_mode)
+                           zenoh_config=args.zenoh_config, client_mode=args.client_mode or m > STAR_ABOVE)
             r = _attempt(result, spec, root / f"{kind}-{args.rate:.0f}hz-{m}")
             if r is not None:
                 _say(run_row(r))

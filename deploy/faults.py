@@ -463,6 +463,15 @@ def time_in_status(events: list, status: str, t_end: float) -> float:
     return total
 
 
+def status_at(events: list, t: float) -> str | None:
+    """A module's status at time ``t`` (its last status change before it; None before the first)."""
+    status = None
+    for e in events:
+        if e["event"] == "status" and e["t"] < t:
+            status = e["status"]
+    return status
+
+
 def _ms(t, since):
     return None if t is None or since is None else round(1e3 * (t - since), 1)
 
@@ -585,8 +594,13 @@ def analyse_fault(f: dict, out: dict, active: list, modules: dict) -> dict:
     elif kind == "world_kill":
         start = _action(rec, "sigkill", "world")
         stale = [_first(modules[i], "status", start or 0, status="stale_encoders") for i in range(sc["modules"])]
-        res["detection_ms"] = _ms(max(e["t"] for e in stale), start) if start and all(stale) else None
-        res["modules_stale"] = sum(1 for e in stale if e)
+        # a module whose encoders were already stale when the world died (a starved link) also stops
+        already = [i for i in range(sc["modules"]) if start and status_at(modules[i], start) == "stale_encoders"]
+        seen = [e for i, e in enumerate(stale) if e and i not in already]
+        everyone = all(e or i in already for i, e in enumerate(stale))
+        res["detection_ms"] = _ms(max(e["t"] for e in seen), start) if start and seen and everyone else None
+        res["already_stale"] = already
+        res["modules_stale"] = sum(1 for i, e in enumerate(stale) if e or i in already)
         res["stop_modes"] = sorted({e["mode"] for e in stale if e})
     elif kind == "flood":
         lines = [json.loads(x) for x in _read(Path(out["log_dir"]) / "flood.out").splitlines() if x.startswith("{")]

@@ -31,6 +31,7 @@ STATUS_PERIOD = 0.5  # s
 #: (a star) instead of a full peer mesh: 72 peers make ~2,700 links and did not start in
 #: 276 s; as clients they started in 12 s (README, "Benchmarks of the distributed loop").
 STAR_ABOVE = 24
+WORLD_NICE = -5  # the simulated world's scheduling priority (Supervisor._raise_priority)
 
 
 def resolve(command: tuple[str, ...]) -> list[str]:
@@ -76,11 +77,22 @@ class Supervisor:
                                     text=True)
         run = Running(node, proc, log_path, restarts)
         if node.role == "world":
+            self._raise_priority(proc.pid, node.name)
             run.lines = queue.SimpleQueue()
             threading.Thread(target=_reader, args=(proc.stdout, run.lines), daemon=True).start()
         self.running[node.name] = run
         self.events.append((time.monotonic(), node.name, f"started pid {proc.pid}"))
         return run
+
+    def _raise_priority(self, pid: int, name: str) -> None:
+        """The simulated world stands in for physics, which a robot's computers cannot starve:
+        on one machine it gets the CPU before the modules (done before its Zenoh threads exist,
+        which inherit it). Needs root or CAP_SYS_NICE; without, it runs at normal priority."""
+        try:
+            os.setpriority(os.PRIO_PROCESS, pid, WORLD_NICE)
+            self.events.append((time.monotonic(), name, f"nice {WORLD_NICE}"))
+        except OSError as err:
+            self.events.append((time.monotonic(), name, f"normal priority ({err.strerror})"))
 
     def check(self) -> list[Running]:
         """Nodes that exited since the last check (restarted where the policy says so)."""

@@ -8,7 +8,8 @@ command source differs:
   for a module that answered last tick, 5 ms for one that did not; the
   encoders are re-sent every ``--resend`` s while waiting), apply them, step.
   Tick 0 waits until the head and every module hold a liveliness token.
-- realtime: one tick per control period on the wall clock, the newest
+- realtime: one tick per control period on the wall clock (late ticks made
+  up back to back for up to ``CATCH_UP_S``, so physics keeps wall time), the newest
   command of each module. A position command made from encoders more than
   ``STALE_COMMAND_S`` old (its ``tick`` is the reading's) is refused and counted,
   as a motor driver refuses a stale setpoint; the largest |command| applied and
@@ -43,6 +44,7 @@ from transport.session import ConfigError, Decoder, add_config_arguments, config
 
 PROGRESS_PERIOD = 0.5  # s of wall time between progress lines
 STALE_COMMAND_S = 0.25  # realtime: a position command from encoders older than this is refused
+CATCH_UP_S = 0.25  # realtime: the world makes up ticks this late back to back; later, it drops them
 
 
 class WorldLink:
@@ -171,7 +173,8 @@ class RealtimeSource:
 
     def __init__(self, link: WorldLink, stop: StopFlag, dt: float, log=None):
         self.link, self.stop, self.log = link, stop, log
-        self.clock = FixedRate(dt)
+        # physics time keeps up with the wall clock: late ticks are made up (up to CATCH_UP_S)
+        self.clock = FixedRate(dt, catch_up=CATCH_UP_S)
         self.stale_ticks = max(1, int(round(STALE_COMMAND_S / dt)))
         self.command = np.zeros(link.n)
         self.applied: dict[int, MotorCommand] = {}  # module -> the command in force

@@ -102,3 +102,11 @@ def test_time_in_status_sums_the_intervals_and_counts_an_open_one_to_the_end():
           {"event": "status", "status": "safe_stop", "t": 2.0}, {"event": "status", "status": "ok", "t": 9.0}]
     assert abs(time_in_status(ev, "safe_stop", 2.5) - 0.8) < 1e-12  # the change at 9 s is after the end
     assert time_in_status(ev, "dead_reckoning", 2.5) == 0.0
+
+
+def test_status_at_is_the_last_change_before_the_time():
+    from deploy.faults import status_at
+
+    ev = [{"event": "status", "status": "ok", "t": 0.5}, {"event": "epoch", "t": 0.7},
+          {"event": "status", "status": "stale_encoders", "t": 1.0}]
+    assert status_at(ev, 0.1) is None and status_at(ev, 0.9) == "ok" and status_at(ev, 1.5) == "stale_encoders"

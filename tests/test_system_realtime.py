@@ -1,26 +1,32 @@
-"""Realtime: every process on its own wall clock at 200 Hz; the distributed gait runs and moves.
+"""Realtime: every process on its own wall clock; the best controller's distributed gait escapes the pegs.
 
-The open-loop serpenoid is used here: with the tuned light amplitude admittance, the
-compliant controllers can blow up under realtime latency on a loaded machine (the
-trial then stops as unstable, README "Tuning"), which is not what this test is about.
-
-A full escape takes ~13 s of sim time for seed 3 (in-process); on this shared
-2-core machine the suite checks progress in 5 s and leaves the escape to
-`snake launch --mode realtime --seed 3 --duration 40` (README).
+At 200 Hz the 20 processes saturate this 2-core machine (README, "Benchmarks of the
+distributed loop"), so the run is at 100 Hz. A realtime run is not deterministic: in
+session 2, 7 of 9 runs of seeds 3 and 6 escaped (1.7-2.3 cycles/m in 5-8 s of sim time),
+one jammed (31-45 cycles/m at 30 s) and one, before the world kept wall time, ended as
+unstable. So the gait gets two runs, on two seeds, and one must escape.
 """
 from systemrun import launch
 
 
-def test_realtime_run_moves(tmp_path):
-    result = launch(tmp_path, "--mode", "realtime", "--controller", "serpenoid", "--seed", "3", "--duration", "5",
-                    "--robot", "realtime1")
+def realtime_run(tmp_path, seed: int) -> dict:
+    result = launch(tmp_path / f"seed{seed}", "--mode", "realtime", "--rate", "100", "--controller",
+                    "amp-wave-phase", "--seed", str(seed), "--duration", "30", "--robot", f"realtime{seed}")
+    print(f"realtime run, seed {seed}:", {k: result.get(k) for k in ("escaped", "cycles_per_meter", "sim_time_s",
+                                                                     "unstable")},
+          "world missed ticks", result["distributed"].get("missed_ticks"))
     assert result["distributed"]["mode"] == "realtime"
-    # Under CI load a realtime run among the pegs has ended early as unstable (open in issue 5's
-    # note); the machinery is what this test checks: it ran, every module was fresh, it moved.
-    print("realtime run: sim time", result["sim_time_s"], "unstable", result.get("unstable"))
-    assert result["sim_time_s"] >= 1.0 and (result.get("unstable") or abs(result["sim_time_s"] - 5.0) < 1e-6)
-    assert result["distance_m"] > 0.03, result["distance_m"]
     rec = result["launch"]
     assert rec["modules_fresh_max"] == 18
     assert rec["loop_rate_hz_median"] > 20.0, rec
     assert "ok" in rec["statuses_seen"]
+    assert result["distributed"]["max_abs_command"] <= 1.57
+    return result
+
+
+def test_realtime_run_of_the_best_controller_escapes(tmp_path):
+    result = realtime_run(tmp_path, 6)
+    if not result["escaped"]:
+        result = realtime_run(tmp_path, 3)
+    assert result["escaped"] and not result["unstable"], result["sim_time_s"]
+    assert result["cycles_per_meter"] < 4 * 1.531  # within 4x the slip-free floor

@@ -41,11 +41,15 @@ class FixedRate:
 
     ``wait(stop)`` sleeps until the next tick (in <= 0.1 s steps so a stop is
     seen) and returns how late this tick starts; ``missed`` counts ticks skipped.
+    ``catch_up`` (s): ticks late by up to this much are made up back to back
+    instead (a simulated world, whose clock must keep up with the wall clock
+    for the controllers that run on it); later than that, the backlog is dropped.
     """
 
     period: float
     next_time: float | None = None
     missed: int = 0
+    catch_up: float = 0.0
 
     def wait(self, stop: StopFlag | None = None) -> float:
         now = time.monotonic()
@@ -55,7 +59,7 @@ class FixedRate:
             time.sleep(min(self.next_time - now, 0.1))
             now = time.monotonic()
         late = now - self.next_time
-        skipped = int(late // self.period)
+        skipped = 0 if late <= self.catch_up else int(late // self.period)
         self.missed += skipped
         self.next_time += (skipped + 1) * self.period
         return late
