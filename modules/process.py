@@ -299,13 +299,14 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
     A new encoder frame -> update and send the motor command at once (encoder -> command);
     a new ShapeState -> update and send the feedback at once (the head's fan-in). With
     neither for 1.5 periods, update on the own clock and send both, so dead reckoning and
-    the safe stop still follow the input ages. Outputs are never re-sent for inputs already
-    acted on. A CPG oscillator integrates one period per update, so CPG modules act on
-    encoder frames and the timer only (the world's frames come once per period).
+    the safe stop still follow the input ages. Feedback goes out at least once a period.
+    Outputs are never re-sent for inputs already acted on. A CPG oscillator integrates one
+    period per update, so CPG modules act on encoder frames and the timer only (the world's
+    frames come once per period).
     """
     spec = p.spec
     fallback = 1.5 * spec.dt
-    start = last_act = last_wake = time.monotonic()
+    start = last_act = last_wake = last_feedback = time.monotonic()
     neighbor_timeout = spec.deadlines.shape_grace
     used_shape, used_tick, timer_acts = None, None, 0
     while not stop:
@@ -347,9 +348,13 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
         if command:
             p.rate.tick(now)  # the control rate: motor commands per second
         # the world tick of the reading used: the world refuses a position command made from old encoders
-        feedback = new_shape or timer or spec.is_cpg or not spec.is_active
+        # feedback at least once a period even with the head silent: a standby head judges by it
+        # whether it still reaches the robot (head_planner.process takeover_reason)
+        feedback = new_shape or timer or spec.is_cpg or not spec.is_active or now - last_feedback >= spec.dt
         p.publish(reading, inputs, out, reading.tick, now, command=command, feedback=feedback)
         used_shape, used_tick, last_act = shape_id, reading.tick, now
+        if feedback:
+            last_feedback = now
     p.missed_ticks = timer_acts
 
 

@@ -7,7 +7,6 @@ processes reported. The issue's targets are asserted with a margin for a loaded
 18-module, 10-seed runs are `snake faults` (README, "Faults").
 """
 import json
-import os
 
 import pytest
 
@@ -16,12 +15,6 @@ from deploy.netlab import available
 
 usable, why = available()
 pytestmark = pytest.mark.skipif(not usable, reason=why)
-#: Two scenarios failed their timing assertions in 3 of 6 full-suite runs on the 2-core CI
-#: machine (a kill detected by data age after 2 s; a world kill seen by 4 of 6 modules):
-#: they run with SNAKE_FAULT_SCENARIOS=1 and in `snake faults` until they are made robust.
-timing_sensitive = pytest.mark.skipif(
-    os.environ.get("SNAKE_FAULT_SCENARIOS") != "1",
-    reason="timing-sensitive under CI load; set SNAKE_FAULT_SCENARIOS=1 (issue 6 note)")
 
 
 def run(tmp_path, name, *faults, **kw) -> dict:
@@ -38,7 +31,6 @@ def fault(row, kind):
     return next(f for f in row["faults"] if f["kind"] == kind)
 
 
-@timing_sensitive
 def test_module_killed_frozen_partitioned_is_dropped_and_rejoins(tmp_path):
     row = run(tmp_path, "modules",
               Fault("kill_restart", 2.0, 1.0, target=2), Fault("freeze", 4.5, 2.0, target=4),
@@ -85,7 +77,6 @@ def test_partitioned_head_is_replaced_and_never_obeyed_again(tmp_path):
     print("old head stepped down after", cut["recovery_ms"], "ms; old epoch ignored by", cut["old_epoch_ignored_by"])
 
 
-@timing_sensitive
 def test_head_alone_then_world_killed_modules_safe_stop_limp(tmp_path):
     row = run(tmp_path, "limp", Fault("head_kill", 2.0), Fault("world_kill", 4.0), safe_stop="limp", duration=6.0)
     head, world = fault(row, "head_kill"), fault(row, "world_kill")

@@ -8,6 +8,7 @@ from sim_world.trial import TrialConfig, run_trial
 from systemrun import ROOT, finish, start
 from test_system_lockstep import assert_same
 from transport.config import free_tcp_endpoint
+from transport.runtime import parse_events
 from transport.testing import kill_group, read_line, spawn_python
 
 SMALL = RobotParams(n_modules=6)
@@ -70,7 +71,9 @@ def test_malformed_messages_on_every_key_are_rejected_and_the_run_goes_on(tmp_pa
     assert result["trajectory"] == expected.to_json()["trajectory"]
     # ... and every receiver counted what it dropped
     world = result["distributed"]["rejected"]
-    head = result["launch"]["head_rejected"]
+    # the head's own count at its exit (the launcher's status view samples it only every 0.5 s)
+    stopped = [e for e in parse_events((tmp_path / "robot-c" / "head.log").read_text()) if e["event"] == "stopped"]
+    head = stopped[-1]["rejected"]
     assert sum(world.values()) > 50 and {"malformed", "truncated"} <= set(world), world
     assert sum(head.values()) > 50 and "oversized" in head, head
     module_log = (tmp_path / "robot-c" / "module0.log").read_text()
