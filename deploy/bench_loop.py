@@ -480,7 +480,7 @@ def ratios(runs: list[dict]) -> list[dict]:
         p = plain[0]
 
         def ratio(a, b):
-            return None if a is None or not b else round(a / b, 3)
+            return None if a is None or not b else float(f"{a / b:.3g}")  # 3 significant digits
 
         out.append({"kind": r["kind"], "rate_hz": r["rate_hz"], "modules": r["modules"],
                     "fanin_p99": ratio(r["fanin"]["ms"]["p99"], p["fanin"]["ms"]["p99"]),
