@@ -84,6 +84,8 @@ class Scenario:
     safe_stop: str = "hold"
     controller: str = "amp-wave-phase"
     stop_on_escape: bool = False
+    rate: float = 200.0  # Hz, every process's control rate
+    shape_grace: float | None = None  # s a module dead-reckons a late broadcast (None: its default)
 
 
 def _s(name, doc, *faults, **kw) -> Scenario:
@@ -116,11 +118,13 @@ SCENARIOS = {s.name: s for s in (
     _s("loss-10-udp", "10 % loss over udp/ endpoints (real loss, no retransmission)",
        Fault("loss", 0.0, 1e9, amount=10), transport="udp"),
     # escape targets: 18 modules, through the pegs, run with --seeds 0-9
-    _s("escape-baseline", "18 modules, no fault, to escape", modules=18, duration=40.0, stop_on_escape=True),
-    _s("escape-module-dead", "18 modules, module 8 killed at 1 s and left dead", Fault("kill", 1.0, target=8),
-       modules=18, duration=40.0, stop_on_escape=True),
-    _s("escape-loss-10", "18 modules, 10 % loss on every link", Fault("loss", 0.0, 1e9, amount=10), modules=18,
-       duration=40.0, stop_on_escape=True),
+    # 18 modules at 100 Hz: at 200 Hz 20 processes saturate a 2-core machine (README, benchmarks)
+    _s("escape-baseline", "18 modules at 100 Hz, no fault, to escape", modules=18, duration=40.0,
+       stop_on_escape=True, rate=100.0),
+    _s("escape-module-dead", "18 modules at 100 Hz, module 8 killed at 1 s and left dead",
+       Fault("kill", 1.0, target=8), modules=18, duration=40.0, stop_on_escape=True, rate=100.0),
+    _s("escape-loss-10", "18 modules at 100 Hz, 10 % loss on every link", Fault("loss", 0.0, 1e9, amount=10),
+       modules=18, duration=40.0, stop_on_escape=True, rate=100.0),
 )}
 DEFAULT_SET = ("baseline", "module-kill-restart", "module-freeze", "module-partition", "loss-10", "loss-30",
                "head-kill-standby", "head-kill-alone", "head-partition", "world-kill", "flood", "head-bandwidth",
@@ -194,6 +198,10 @@ class LabRun:
             popen = subprocess.Popen(self.lab.exec_args(name, argv), stdout=stdout, stderr=err,
                                      stdin=subprocess.DEVNULL, cwd=ROOT, env=env, start_new_session=True)
         proc = Proc(name, argv, popen, log, out)
+        if name == "world":
+            from deploy.launch import raise_world_priority
+
+            raise_world_priority(popen.pid)
         self.procs[name] = proc
         return proc
 
@@ -202,7 +210,7 @@ class LabRun:
         from sim_world.trial import TrialConfig, initial_conditions
 
         phase = initial_conditions(sc.seed, TrialConfig().position_jitter).phase
-        common = run_argv(sc.controller, sc.modules, "realtime", 200.0, phase, None, ROBOT)
+        common = run_argv(sc.controller, sc.modules, "realtime", sc.rate, phase, None, ROBOT)
         py = [sys.executable, "-m", "snake_cli"]
         if name == "world":
             argv = py + ["world", *common, "--seed", str(sc.seed), "--duration", repr(sc.duration), "--wait-for-all",
@@ -213,6 +221,8 @@ class LabRun:
             argv = py + ["head", *common, "--id", name, "--epoch", "1"] + (["--standby"] if name == "standby" else [])
         else:
             argv = py + ["module", "--index", name[1:], *common, "--safe-stop", sc.safe_stop]
+            if sc.shape_grace is not None:
+                argv += ["--shape-grace", repr(sc.shape_grace)]
         return argv + self.session_argv(name)
 
     def start(self) -> None:
@@ -666,6 +676,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="s per run (default: the scenario's)")
     ap.add_argument("--log-dir", type=Path, default=None)
     ap.add_argument("--no-baseline", action="store_true", help="skip the fault-free reference runs")
+    ap.add_argument("--shape-grace", type=float, default=None,
+                    help="s each module dead-reckons a late broadcast before its safe stop (default: the module's)")
     args = ap.parse_args(argv)
     ok, why = available()
     if not ok:
@@ -678,12 +690,14 @@ def main(argv: list[str] | None = None) -> int:
         base_sc = SCENARIOS[name]
         for seed in (args.seeds or [base_sc.seed]):
             sc = replace(base_sc, seed=seed, **{k: v for k, v in (("modules", args.modules),
-                                                                  ("duration", args.duration)) if v is not None})
+                                                                  ("duration", args.duration),
+                                                                  ("shape_grace", args.shape_grace)) if v is not None})
             ref = None
             if not args.no_baseline and sc.faults:
                 ref_sc = replace(SCENARIOS["escape-baseline" if sc.stop_on_escape else "baseline"], seed=seed,
-                                 modules=sc.modules, duration=sc.duration, transport=sc.transport)
-                key = (ref_sc.seed, ref_sc.modules, ref_sc.duration, ref_sc.transport, ref_sc.stop_on_escape)
+                                 modules=sc.modules, duration=sc.duration, transport=sc.transport, rate=sc.rate)
+                key = (ref_sc.seed, ref_sc.modules, ref_sc.duration, ref_sc.transport, ref_sc.stop_on_escape,
+                       ref_sc.rate)
                 if key not in baselines:
                     print(f"snake faults: fault-free reference, seed {seed} ...", file=sys.stderr, flush=True)
                     baselines[key] = (run_scenario(ref_sc, log_root / f"ref-{seed}-{sc.modules}-{sc.transport}")

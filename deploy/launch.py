@@ -56,6 +56,18 @@ def _reader(stream, out: queue.SimpleQueue) -> None:
     out.put(None)
 
 
+def raise_world_priority(pid: int) -> str:
+    """The simulated world stands in for physics, which a robot's computers cannot starve:
+    on one machine it gets the CPU before the modules (set before its Zenoh threads exist,
+    which inherit it). Needs root or CAP_SYS_NICE; without, it keeps normal priority.
+    Returns what was done, for the run's record."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, WORLD_NICE)
+        return f"nice {WORLD_NICE}"
+    except OSError as err:
+        return f"normal priority ({err.strerror})"
+
+
 @dataclass
 class Supervisor:
     """Starts nodes, restarts them by policy, stops every process group it started."""
@@ -77,22 +89,12 @@ class Supervisor:
                                     text=True)
         run = Running(node, proc, log_path, restarts)
         if node.role == "world":
-            self._raise_priority(proc.pid, node.name)
+            self.events.append((time.monotonic(), node.name, raise_world_priority(proc.pid)))
             run.lines = queue.SimpleQueue()
             threading.Thread(target=_reader, args=(proc.stdout, run.lines), daemon=True).start()
         self.running[node.name] = run
         self.events.append((time.monotonic(), node.name, f"started pid {proc.pid}"))
         return run
-
-    def _raise_priority(self, pid: int, name: str) -> None:
-        """The simulated world stands in for physics, which a robot's computers cannot starve:
-        on one machine it gets the CPU before the modules (done before its Zenoh threads exist,
-        which inherit it). Needs root or CAP_SYS_NICE; without, it runs at normal priority."""
-        try:
-            os.setpriority(os.PRIO_PROCESS, pid, WORLD_NICE)
-            self.events.append((time.monotonic(), name, f"nice {WORLD_NICE}"))
-        except OSError as err:
-            self.events.append((time.monotonic(), name, f"normal priority ({err.strerror})"))
 
     def check(self) -> list[Running]:
         """Nodes that exited since the last check (restarted where the policy says so)."""
