@@ -2,8 +2,8 @@
 
 At 200 Hz the 20 processes saturate this 2-core machine (README, "Benchmarks of the
 distributed loop"), so the run is at 100 Hz. A realtime run is not deterministic: in
-session 2, 7 of 9 runs of seeds 3 and 6 escaped (1.7-2.3 cycles/m in 5-8 s of sim time),
-one jammed (31-45 cycles/m at 30 s) and one, before the world kept wall time, ended as
+session 2, 7 of 10 runs of seeds 3 and 6 escaped (1.7-4.0 cycles/m in 5-14 s of sim time),
+two jammed (31-45 cycles/m at 30 s) and one, before the world kept wall time, ended as
 unstable. So the gait gets two runs, on two seeds, and one must escape.
 """
 from systemrun import launch
