@@ -482,6 +482,17 @@ def status_at(events: list, t: float) -> str | None:
     return status
 
 
+def _dropped_at(ev: dict, heads: list, index: int, t: float) -> bool:
+    """Whether, at time ``t``, the heads' last word on module ``index`` was that it was dropped."""
+    last = None
+    for n in heads:
+        for e in ev[n]:
+            if e["t"] < t and e.get("index") == index and e["event"] in ("module_dropped", "module_rejoined"):
+                if last is None or e["t"] >= last["t"]:
+                    last = e
+    return last is not None and last["event"] == "module_dropped"
+
+
 def _ms(t, since):
     return None if t is None or since is None else round(1e3 * (t - since), 1)
 
@@ -554,6 +565,13 @@ def analyse_fault(f: dict, out: dict, active: list, modules: dict) -> dict:
         start = _action(rec, {"kill": "sigkill", "kill_restart": "sigkill", "freeze": "sigstop",
                               "partition": "link_down"}[kind], m)
         drop = head_event("module_dropped", start or 0, index=target)
+        # a module the head had dropped by age just before the fault is seen again by its token
+        gone = head_event("module_token", start or 0, index=target, alive=False)
+        if gone and (drop is None or gone["t"] < drop["t"]):
+            drop = dict(gone, reason="token")
+        res["already_dropped"] = _dropped_at(ev, heads, target, start) if start else False
+        if drop is None and res["already_dropped"]:
+            drop = {"t": start, "reason": "dropped before the fault"}
         res["detection_ms"] = _ms(drop and drop["t"], start)
         res["drop_reason"] = drop and drop["reason"]
         if kind != "kill":

@@ -110,3 +110,16 @@ def test_status_at_is_the_last_change_before_the_time():
     ev = [{"event": "status", "status": "ok", "t": 0.5}, {"event": "epoch", "t": 0.7},
           {"event": "status", "status": "stale_encoders", "t": 1.0}]
     assert status_at(ev, 0.1) is None and status_at(ev, 0.9) == "ok" and status_at(ev, 1.5) == "stale_encoders"
+
+
+def test_a_module_dropped_before_its_kill_is_detected_by_its_token():
+    from deploy.faults import analyse_fault
+
+    head = [{"event": "module_dropped", "index": 2, "reason": "age", "t": 9.98},
+            {"event": "module_token", "index": 2, "alive": False, "t": 10.024},
+            {"event": "module_dropped", "index": 2, "reason": "age", "t": 12.8}]
+    out = {"scenario": {"standby": False}, "events": {"head": head},
+           "record": [{"t": 10.0, "action": "sigkill", "target": "m2"}]}
+    res = analyse_fault({"kind": "kill", "target": 2}, out, [0, 2, 4], {})
+    assert res["already_dropped"] and res["drop_reason"] == "token"
+    assert abs(res["detection_ms"] - 24.0) < 1e-9
