@@ -614,7 +614,9 @@ def analyse_fault(f: dict, out: dict, active: list, modules: dict) -> dict:
                                                      if _first(modules[i], "ignored_epoch", start or 0))
                 res["epochs_obeyed"] = {i: [e["epoch"] for e in modules[i] if e["event"] == "epoch"] for i in active}
         else:
-            late = [_first(modules[i], "status", start or 0, status="dead_reckoning") for i in active]
+            # a module already dead-reckoning when the head died (a late broadcast) noticed at once
+            late = [{"t": start} if start and status_at(modules[i], start) == "dead_reckoning" else
+                    _first(modules[i], "status", start or 0, status="dead_reckoning") for i in active]
             stop = [_first(modules[i], "status", start or 0, status="safe_stop") for i in active]
             res["detection_ms"] = _ms(min(e["t"] for e in late), start) if start and all(late) else None
             res["all_safe_stopped_ms"] = _ms(max(e["t"] for e in stop), start) if start and all(stop) else None
