@@ -274,7 +274,8 @@ def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
     period = 1.0 / spec.rate
     load_before = load()
     sup = Supervisor(hub, log_dir, extra=extra)
-    out = {"kind": spec.kind, "topology": "star" if spec.client_mode else "mesh", "modules": spec.modules, "rate_hz": spec.rate, "seconds": spec.seconds,
+    out = {"kind": spec.kind, "topology": "star" if spec.client_mode else "mesh", "modules": spec.modules,
+           "rate_hz": spec.rate, "seconds": spec.seconds,
            "warmup_s": spec.warmup, "load_before": load_before}
     session = zenoh.open(conf)
     t_start = time.monotonic()

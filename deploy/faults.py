@@ -38,6 +38,7 @@ from pathlib import Path
 
 from deploy.args import run_argv
 from deploy.graph import ZENOH_RUNTIME
+from deploy.launch import raise_world_priority, signal_group
 from deploy.netlab import Netlab, NetlabError, available
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -142,13 +143,6 @@ class Proc:
     killed: bool = False  # by an injector (its exit code is not a crash)
 
 
-def _signal_group(p: subprocess.Popen, sig: int) -> None:
-    try:
-        os.killpg(p.pid, sig)
-    except (ProcessLookupError, PermissionError):
-        pass
-
-
 class LabRun:
     """A lab of hosts, the run's processes on them, the injectors and their record."""
 
@@ -199,8 +193,6 @@ class LabRun:
                                      stdin=subprocess.DEVNULL, cwd=ROOT, env=env, start_new_session=True)
         proc = Proc(name, argv, popen, log, out)
         if name == "world":
-            from deploy.launch import raise_world_priority
-
             raise_world_priority(popen.pid)
         self.procs[name] = proc
         return proc
@@ -266,13 +258,13 @@ class LabRun:
         p = self.procs[name]
         t = time.monotonic()
         p.killed = True
-        _signal_group(p.popen, signal.SIGKILL)
+        signal_group(p.popen, signal.SIGKILL)
         return self._rec("sigkill", name, t, pid=p.popen.pid)
 
     def freeze(self, name: str, frozen: bool) -> float:
         p = self.procs[name]
         t = time.monotonic()
-        _signal_group(p.popen, signal.SIGSTOP if frozen else signal.SIGCONT)
+        signal_group(p.popen, signal.SIGSTOP if frozen else signal.SIGCONT)
         return self._rec("sigstop" if frozen else "sigcont", name, t, pid=p.popen.pid)
 
     def restart(self, name: str) -> float:
@@ -280,7 +272,7 @@ class LabRun:
         try:
             old.popen.wait(5.0)
         except subprocess.TimeoutExpired:
-            _signal_group(old.popen, signal.SIGKILL)
+            signal_group(old.popen, signal.SIGKILL)
             old.popen.wait(5.0)
         self.ended.append(old)
         t = time.monotonic()
@@ -314,11 +306,11 @@ class LabRun:
         p = self.procs["flood"]
         t = time.monotonic()
         p.killed = True  # stopped by the injector (even before its handler is in: slow start-up under load)
-        _signal_group(p.popen, signal.SIGTERM)
+        signal_group(p.popen, signal.SIGTERM)
         try:
             p.popen.wait(STOP_GRACE)
         except subprocess.TimeoutExpired:
-            _signal_group(p.popen, signal.SIGKILL)
+            signal_group(p.popen, signal.SIGKILL)
         return self._rec("flood_stop", "all", t)
 
     def active_head(self) -> str:
@@ -391,8 +383,8 @@ class LabRun:
         """SIGCONT (a frozen one cannot stop), SIGTERM every group, bounded wait, SIGKILL the rest."""
         live = [p for p in self.procs.values() if p.popen.poll() is None]
         for p in live:
-            _signal_group(p.popen, signal.SIGCONT)
-            _signal_group(p.popen, signal.SIGTERM)
+            signal_group(p.popen, signal.SIGCONT)
+            signal_group(p.popen, signal.SIGTERM)
         deadline = time.monotonic() + STOP_GRACE
         for p in live:
             try:
@@ -401,7 +393,7 @@ class LabRun:
                 pass
         self.stop_killed |= {p.name for p in live if p.popen.poll() is None}
         for p in list(self.procs.values()) + self.ended:
-            _signal_group(p.popen, signal.SIGKILL)
+            signal_group(p.popen, signal.SIGKILL)
             try:
                 p.popen.wait(5.0)
             except subprocess.TimeoutExpired:

@@ -31,7 +31,7 @@ STATUS_PERIOD = 0.5  # s
 #: (a star) instead of a full peer mesh: 72 peers make ~2,700 links and did not start in
 #: 276 s; as clients they started in 12 s (README, "Benchmarks of the distributed loop").
 STAR_ABOVE = 24
-WORLD_NICE = -5  # the simulated world's scheduling priority (Supervisor._raise_priority)
+WORLD_NICE = -5  # the simulated world's scheduling priority (raise_world_priority)
 
 
 def resolve(command: tuple[str, ...]) -> list[str]:
@@ -114,7 +114,7 @@ class Supervisor:
         """SIGTERM every group, wait up to ``grace``, SIGKILL what is left; reap everything."""
         runs = list(self.running.values())
         for run in runs:
-            _signal_group(run.proc, signal.SIGTERM)
+            signal_group(run.proc, signal.SIGTERM)
         deadline = time.monotonic() + grace
         for run in runs:
             try:
@@ -122,7 +122,7 @@ class Supervisor:
             except subprocess.TimeoutExpired:
                 pass
         for run in runs:  # the group too: a node's own children must not outlive it
-            _signal_group(run.proc, signal.SIGKILL)
+            signal_group(run.proc, signal.SIGKILL)
             try:
                 run.proc.wait(2.0)
             except subprocess.TimeoutExpired:
@@ -133,7 +133,8 @@ class Supervisor:
         return [r.proc.pid for r in self.running.values()]
 
 
-def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+def signal_group(proc: subprocess.Popen, sig: int) -> None:
+    """Signal a child's process group; one that is gone already is not an error."""
     try:
         os.killpg(proc.pid, sig)
     except (ProcessLookupError, PermissionError):

@@ -331,7 +331,8 @@ def main(argv: list[str] | None = None) -> int:
                                   max_abs_command=source.max_abs_command, modes_applied=source.modes,
                                   superseded=link.superseded)
     log_event(log, "stopped", rejected=out["distributed"]["rejected"],
-              **{k: out["distributed"][k] for k in ("missed_ticks", "stale_commands", "max_abs_command", "superseded")
+              **{k: out["distributed"][k]
+                 for k in ("missed_ticks", "stale_commands", "max_abs_command", "superseded")
                  if k in out["distributed"]})
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -114,8 +114,9 @@ def test_udp_module_restart_and_head_takeover(tmp_path):
     row = run(tmp_path, "udp", Fault("kill_restart", 2.0, 1.0, target=2), Fault("head_kill", 5.0), standby=True,
               transport="udp", duration=8.0)
     kill, head = fault(row, "kill_restart"), fault(row, "head_kill")
-    # over UDP a dead peer's socket tells nobody: detection is by data age (50 ms), not the token
-    assert kill["drop_reason"] == "age", kill
+    # over UDP a dead peer's socket usually tells nobody, so detection is by data age (50 ms); once
+    # in session 2 the token went first (13.5 ms: the killed socket's port became unreachable)
+    assert kill["drop_reason"] in ("age", "token"), kill
     assert kill["detection_ms"] is not None and kill["detection_ms"] <= 400, kill
     assert kill["recovery_ms"] is not None and kill["recovery_ms"] <= 2500, kill
     assert head["detection_ms"] is not None and head["detection_ms"] <= 400, head
