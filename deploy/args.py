@@ -8,7 +8,7 @@ import argparse
 import json
 import math
 
-from head_planner.body import DEFAULT_MODULES
+from head_planner.joints import DEFAULT_MODULES
 
 TIME_MODES = ("lockstep", "realtime")
 DEFAULT_CONTROLLER = "amp-wave-phase"

@@ -11,8 +11,10 @@ import cmath
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TypeVar
 
-import numpy as np
+#: a float, or a numpy array of them: the step is elementwise arithmetic (no numpy needed here)
+Value = TypeVar("Value")
 
 
 @dataclass(frozen=True)
@@ -57,8 +59,8 @@ def zoh_step_matrices(gains: Admittance, dt: float) -> tuple[float, float, float
 
 
 def admittance_step(
-    deviation: np.ndarray, rate: np.ndarray, force: np.ndarray, gains: Admittance, dt: float
-) -> tuple[np.ndarray, np.ndarray]:
+    deviation: Value, rate: Value, force: Value, gains: Admittance, dt: float
+) -> tuple[Value, Value]:
     """Advance eq. (7) by dt under a force held constant over the step."""
     p11, p12, p21, p22, g1, g2 = zoh_step_matrices(gains, dt)
     return (

@@ -14,8 +14,9 @@ import numpy as np
 
 from head_planner.body import active_joint_arc_lengths
 from head_planner.controller import CONTROLLER_NAMES, controller_params
-from head_planner.cpg import CentralFeedback, NeighborPhase, central_feedback_step, initial_oscillators, \
-    nominal_offset, oscillator_step, uniform_spacing
+from head_planner.cpg import CentralFeedback, NeighborPhase, initial_oscillators, nominal_offset, oscillator_step, \
+    uniform_spacing
+from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
 from head_planner.module_side import joint_setpoint
 from head_planner.shape_state import initial_shape_state

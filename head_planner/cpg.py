@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
-import numpy as np
+from typing import Sequence
 
 from head_planner.admittance import Admittance, admittance_step
 from head_planner.params import CPGParams
@@ -50,21 +49,22 @@ def nominal_offset(params: CPGParams, joint_spacing: float) -> float:
     return params.wave.omega_s * joint_spacing
 
 
-def uniform_spacing(joint_s: np.ndarray) -> float:
+def uniform_spacing(joint_s: Sequence[float]) -> float:
     """δs of evenly spaced joints; the CPG's one ε needs even spacing."""
-    gaps = np.diff(np.asarray(joint_s, dtype=float))
-    if len(gaps) == 0 or not np.allclose(gaps, gaps[0], rtol=1e-9, atol=1e-12):
+    s = [float(x) for x in joint_s]
+    gaps = [b - a for a, b in zip(s, s[1:])]
+    if not gaps or any(abs(g - gaps[0]) > 1e-12 + 1e-9 * abs(gaps[0]) for g in gaps):
         raise ValueError("the CPG needs at least two evenly spaced joints")
-    return float(gaps[0])
+    return gaps[0]
 
 
-def initial_oscillators(params: CPGParams, joint_s: np.ndarray, t: float = 0.0) -> list[Oscillator]:
+def initial_oscillators(params: CPGParams, joint_s: Sequence[float], t: float = 0.0) -> list[Oscillator]:
     """Oscillators on the steady serpenoid at time t (the trial's initial phase)."""
     eps0 = nominal_offset(params, uniform_spacing(joint_s))
     base = params.initial_phase + params.wave.omega_t * t + math.pi / 2
     return [
         Oscillator(float(base - params.wave.omega_s * s), params.wave.amplitude, 0.0, eps0, 0.0)
-        for s in np.asarray(joint_s, dtype=float)
+        for s in joint_s
     ]
 
 
@@ -72,21 +72,7 @@ def signed_torque(torque: float, angle: float) -> float:
     """τ sign(θ), the feedback signal of eqs. (13)-(16); a missing torque gives none."""
     if not math.isfinite(torque) or not math.isfinite(angle):
         return 0.0
-    return float(torque * np.sign(angle))
-
-
-def central_feedback_step(
-    state: CentralFeedback, params: CPGParams, eps0: float, torques: np.ndarray, angles: np.ndarray, dt: float
-) -> CentralFeedback:
-    """Eq. (13): the global offset ε driven by the mean signed torque of the live joints."""
-    signed = [signed_torque(tau, th) for tau, th in zip(torques, angles) if math.isfinite(tau)]
-    mean = float(np.mean(signed)) if signed else 0.0
-    if params.feedback != "central":
-        return CentralFeedback(eps0, 0.0, mean)
-    force = -params.offset_feedback_gain * mean
-    deviation, rate = admittance_step(state.offset - eps0, state.offset_rate, force, params.offset_gains, dt)
-    offset = float(np.clip(eps0 + deviation, *params.offset_bounds))
-    return CentralFeedback(offset, float(rate), mean)
+    return float(torque * (1.0 if angle > 0 else -1.0 if angle < 0 else 0.0))
 
 
 def oscillator_step(
@@ -135,6 +121,11 @@ def oscillator_step(
         # Eq. (15): the lag to the next joint, forced by both joints' signed torques.
         force = -params.offset_feedback_gain * 0.5 * (own + following.signed_torque)
         dev, rate = admittance_step(osc.offset - eps0, osc.offset_rate, force, params.offset_gains, dt)
-        offset, offset_rate = float(np.clip(eps0 + dev, *params.offset_bounds)), float(rate)
+        offset, offset_rate = _clip(eps0 + dev, params.offset_bounds), float(rate)
     new = Oscillator(phase, amplitude, float(amp_rate), offset, offset_rate)
     return new, amplitude * math.cos(phase), NeighborPhase(phase, own, offset)
+
+
+def _clip(value: float, bounds: tuple) -> float:
+    """The value np.clip gives, as a float."""
+    return float(min(max(value, bounds[0]), bounds[1]))

@@ -1,53 +1,147 @@
-"""What a module computes from the head's broadcast: its own joint's setpoint.
+"""What a module computes from the head's broadcast: its own joint's setpoint (no numpy).
 
 The same functions run inside a module process and inside the in-process
-controller, so both give the same numbers.
+controller, so both give the same numbers. A module computer imports this
+without numpy: the broadcast state is held as plain floats (PlainShapeState),
+and one point of the shape is cheaper in scalar arithmetic anyway.
 """
 from __future__ import annotations
 
 import bisect
 import math
+from dataclasses import dataclass, fields, replace
+from functools import cached_property
 
 from head_planner.cpg import CentralFeedback, NeighborPhase, Oscillator, oscillator_step
-from head_planner.params import CPGParams, ShapeParams
-from head_planner.shape import edge_phases
-from head_planner.shape_state import ShapeState, advance_state
+from head_planner.params import CPGParams, ShapeParams, TRAVELLING_BASES, window_births, window_padding
+from head_planner.window_edges import head_window, maintain_windows, travelling_edges
+
+#: Time differences below this are float rounding of the same tick, not elapsed time (s).
+CLOCK_RESOLUTION = 1e-9
+#: Per-window columns of a state; a window born in dead reckoning takes window_births.
+WINDOW_COLUMNS = ("omega_s", "amplitude", "omega_s_rate", "amplitude_rate")
 
 
-def joint_setpoint(state: ShapeState, params: ShapeParams, s: float, t: float) -> float:
+@dataclass(frozen=True)
+class PlainShapeState:
+    """head_planner.shape_state.ShapeState in plain floats and tuples (the same fields)."""
+
+    t: float
+    basis: str
+    steepness: float
+    gaussian_width: float
+    temporal_phase: float
+    phase_rate: float
+    phase_deviation: float
+    phase_deviation_rate: float
+    offset: float
+    offset_rate: float
+    first_index: int
+    edges: tuple = ()
+    omega_s: tuple = ()
+    amplitude: tuple = ()
+    omega_s_rate: tuple = ()
+    amplitude_rate: tuple = ()
+
+    @property
+    def travelling(self) -> bool:
+        return self.basis in TRAVELLING_BASES
+
+    @cached_property
+    def edge_phases(self) -> tuple:
+        """Phase at each window edge: kπ for travelling windows, accumulated from the head otherwise."""
+        if self.travelling:
+            return tuple((self.first_index + j) * math.pi for j in range(len(self.edges)))
+        start = -self.temporal_phase + self.omega_s[0] * self.edges[0]  # so that φ(0) = -Ωt
+        accumulated, phases = 0.0, [start]
+        for w, a, b in zip(self.omega_s, self.edges, self.edges[1:]):
+            accumulated += w * (b - a)
+            phases.append(start + accumulated)
+        return tuple(phases)
+
+
+_FIELDS = tuple(f.name for f in fields(PlainShapeState))
+_SEQUENCES = frozenset(("edges",) + WINDOW_COLUMNS)
+
+
+def plain_state(source) -> PlainShapeState:
+    """The state of anything with its fields: the head's ShapeState or a validated wire message."""
+    if isinstance(source, PlainShapeState):
+        return source
+    values = {}
+    for name in _FIELDS:
+        value = getattr(source, name)
+        if name in _SEQUENCES:
+            values[name] = tuple(value.tolist() if hasattr(value, "tolist") else map(float, value))
+        elif name == "basis":
+            values[name] = str(value)
+        else:
+            values[name] = int(value) if name == "first_index" else float(value)
+    return PlainShapeState(**values)
+
+
+def central_feedback(msg) -> CentralFeedback:
+    """The centralized CPG feedback of a message of basis "cpg"."""
+    if msg.basis != "cpg":
+        raise ValueError(f"a {msg.basis!r} message carries no CPG feedback")
+    return CentralFeedback(msg.cpg_offset, msg.cpg_offset_rate, msg.mean_signed_torque)
+
+
+def advance_plain(state: PlainShapeState, params: ShapeParams, t: float) -> PlainShapeState:
+    """Dead reckoning: carry the travelling wave to time t at its last phase rate.
+
+    Window parameters and the offset are held; windows are born and retired as the
+    wave moves, exactly as the head would do unforced.
+    """
+    elapsed = t - state.t
+    if abs(elapsed) <= CLOCK_RESOLUTION:  # t_k + dt vs t_{k+1}: rounding, not lateness
+        return state
+    phase = state.temporal_phase + state.phase_rate * elapsed
+    changes = {"t": t, "temporal_phase": phase,
+               "phase_deviation": state.phase_deviation + state.phase_deviation_rate * elapsed}
+    if not state.travelling:
+        return replace(state, **changes)
+    pad = window_padding(params)
+    if 0 <= head_window(phase, state.first_index) < len(state.omega_s):
+        # Fast path for a module: same windows, re-anchored, while they still cover the body.
+        edges = travelling_edges(phase, state.first_index, state.omega_s)
+        if edges[0] <= -0.5 * pad:
+            return replace(state, edges=tuple(edges), **changes)
+    columns = {name: getattr(state, name) for name in WINDOW_COLUMNS}
+    first, cols, edges = maintain_windows(phase, state.first_index, columns, window_births(params), pad)
+    return replace(state, first_index=first, edges=tuple(edges), **{k: tuple(v) for k, v in cols.items()},
+                   **changes)
+
+
+def joint_setpoint(state, params: ShapeParams, s: float, t: float) -> float:
     """θd at arc length s and time t, dead-reckoning the wave if the state is older than t."""
-    return shape_at(advance_state(state, params, t), s)
+    return shape_at(advance_plain(_memoized_plain(state), params, t), s)
+
+
+def _memoized_plain(state) -> PlainShapeState:
+    """plain_state of a head state, kept on the (immutable) state: one conversion for every joint."""
+    if isinstance(state, PlainShapeState):
+        return state
+    plain = state.__dict__.get("_plain")
+    if plain is None:
+        plain = plain_state(state)
+        object.__setattr__(state, "_plain", plain)
+    return plain
 
 
 _TANH_SATURATION = 19.1  # math.tanh(x) == 1.0 for x > 19.06
 
 
-def _scalar_view(state: ShapeState) -> tuple:
-    """The state's arrays as plain floats, memoized on the (immutable) state.
-
-    The in-process controller evaluates one state at every joint; converting once
-    saves most of a module's cost.
-    """
-    view = state.__dict__.get("_scalar_view")
-    if view is None:
-        view = (state.edges.tolist(), state.omega_s.tolist(), state.amplitude.tolist(),
-                edge_phases(state).tolist() if state.basis != "gaussian" else None)
-        object.__setattr__(state, "_scalar_view", view)
-    return view
-
-
-def shape_at(state: ShapeState, s: float) -> float:
-    """h(s) at one arc length: shape_function for a single joint, in scalar arithmetic.
-
-    A module evaluates one point; plain floats beat numpy's per-call overhead here.
-    """
-    edges, omega, amp, laws = _scalar_view(state)
+def shape_at(state: PlainShapeState, s: float) -> float:
+    """h(s) at one arc length (eqs. 1, 10-12): shape_function for a single joint."""
+    edges, omega, amp = state.edges, state.omega_s, state.amplitude
     if state.basis == "gaussian":
         psi = state.gaussian_width * (edges[1] - edges[0])
         weights = [math.exp(-0.5 * ((s - 0.5 * (a + b)) / psi) ** 2) for a, b in zip(edges[:-1], edges[1:])]
         total = sum(weights)
         amplitude = sum(w * a for w, a in zip(weights, amp)) / total
         return state.offset + amplitude * math.sin(omega[0] * s - state.temporal_phase)
+    laws = state.edge_phases
     half_m = 0.5 * state.steepness
     # Beyond |m(s - e)/2| > 19.1, tanh is exactly ±1 in double precision: only the
     # edges near s need evaluating, the windows away from s contribute exactly zero.

@@ -85,6 +85,12 @@ def window_padding(params: ShapeParams) -> float:
     return pad
 
 
+def window_births(params: ShapeParams) -> dict[str, float]:
+    """What a newly born window starts with: the nominal wave, at rest."""
+    return {"omega_s": params.wave.omega_s, "amplitude": params.wave.amplitude,
+            "omega_s_rate": 0.0, "amplitude_rate": 0.0}
+
+
 @dataclass(frozen=True)
 class CPGParams:
     """CPG baseline, eqs. (2)-(4) with centralized (13-14) or decentralized (15-16) feedback."""

@@ -1,6 +1,6 @@
 """`snake head ...`: the head process. Feedback in, the controller's head step, ShapeState out.
 
-The math is the controller core's (head_planner.head.head_step, cpg.central_feedback_step);
+The math is the controller core's (head_planner.head.head_step, cpg_central.central_feedback_step);
 this file only decides when to run it and with which torques:
 
 - lockstep: the broadcast for tick k+1 is made from the feedback of tick k
@@ -39,7 +39,8 @@ from deploy.args import add_run_arguments, positive
 from head_planner import wire
 from head_planner.body import active_joint_arc_lengths, active_joint_indices
 from head_planner.controller import controller_params
-from head_planner.cpg import CentralFeedback, central_feedback_step, nominal_offset, uniform_spacing
+from head_planner.cpg import CentralFeedback, nominal_offset, uniform_spacing
+from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
 from head_planner.params import CPGParams, ShapeParams
 from head_planner.shape_state import ShapeState, advance_state, initial_shape_state

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from head_planner.shape_state import ShapeState
-from head_planner.windows import head_window, sigmoid, travelling_edge_derivatives
+from head_planner.window_edges import head_window
+from head_planner.windows import sigmoid, travelling_edge_derivatives
 
 
 def _gaussian_weights(state: ShapeState, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

@@ -2,16 +2,15 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from head_planner.params import ShapeParams, window_padding
-from head_planner.windows import fixed_edges, head_window, maintain_windows, travelling_edges
+from head_planner.module_side import CLOCK_RESOLUTION, WINDOW_COLUMNS, PlainShapeState, advance_plain, plain_state
+from head_planner.params import ShapeParams, window_births, window_padding
+from head_planner.window_edges import maintain_windows, travelling_edges
+from head_planner.windows import fixed_edges
 
-
-#: Time differences below this are float rounding of the same tick, not elapsed time (s).
-CLOCK_RESOLUTION = 1e-9
 
 
 @dataclass(frozen=True)
@@ -47,28 +46,14 @@ class ShapeState:
         return self.basis in ("halfwave", "gaussian")
 
 
-def _window_columns(state: ShapeState) -> dict[str, np.ndarray]:
-    return {
-        "omega_s": state.omega_s,
-        "amplitude": state.amplitude,
-        "omega_s_rate": state.omega_s_rate,
-        "amplitude_rate": state.amplitude_rate,
-    }
-
-
-def _births(params: ShapeParams) -> dict[str, float]:
-    return {"omega_s": params.wave.omega_s, "amplitude": params.wave.amplitude,
-            "omega_s_rate": 0.0, "amplitude_rate": 0.0}
-
-
 def with_phase(state: ShapeState, params: ShapeParams, temporal_phase: float, **changes) -> ShapeState:
     """A state at a new Ωt (and other changes) with its travelling windows re-anchored."""
     if state.basis in ("halfwave", "gaussian"):
-        columns = {name: changes.get(name, value) for name, value in _window_columns(state).items()}
+        columns = {name: np.asarray(changes.get(name, getattr(state, name))).tolist() for name in WINDOW_COLUMNS}
         first, cols, edges = maintain_windows(
-            temporal_phase, state.first_index, columns, _births(params), window_padding(params)
+            temporal_phase, state.first_index, columns, window_births(params), window_padding(params)
         )
-        changes.update(cols, first_index=first, edges=edges)
+        changes.update({name: np.array(v) for name, v in cols.items()}, first_index=first, edges=np.array(edges))
     return replace(state, temporal_phase=temporal_phase, **changes)
 
 
@@ -80,7 +65,7 @@ def initial_shape_state(params: ShapeParams, joint_s: np.ndarray, t: float = 0.0
     if params.travelling:
         count = 1
         first = math.floor(-phase / math.pi)
-        edges = travelling_edges(phase, first, np.full(count, wave.omega_s))
+        edges = np.array(travelling_edges(phase, first, [wave.omega_s] * count))
     else:
         edges = fixed_edges(np.asarray(joint_s, dtype=float), params.basis, pad)
         count, first = len(edges) - 1, 0
@@ -94,20 +79,14 @@ def initial_shape_state(params: ShapeParams, joint_s: np.ndarray, t: float = 0.0
     return with_phase(state, params, phase)
 
 
-def advance_state(state: ShapeState, params: ShapeParams, t: float) -> ShapeState:
-    """Dead reckoning: carry the travelling wave to time t at its last phase rate.
+def from_plain(plain: PlainShapeState) -> ShapeState:
+    """The head's (array) form of a plain state."""
+    values = {f.name: getattr(plain, f.name) for f in fields(ShapeState)}
+    return ShapeState(**{name: np.array(v) if isinstance(v, tuple) else v for name, v in values.items()})
 
-    Window parameters and the offset are held; windows are born and retired as the
-    wave moves, exactly as the head would do unforced.
-    """
-    elapsed = t - state.t
-    if abs(elapsed) <= CLOCK_RESOLUTION:  # t_k + dt vs t_{k+1}: rounding, not lateness
+
+def advance_state(state: ShapeState, params: ShapeParams, t: float) -> ShapeState:
+    """Dead reckoning (module_side.advance_plain) of a head state: the standby head's takeover."""
+    if abs(t - state.t) <= CLOCK_RESOLUTION:
         return state
-    phase = state.temporal_phase + state.phase_rate * elapsed
-    changes = {"t": t, "phase_deviation": state.phase_deviation + state.phase_deviation_rate * elapsed}
-    if state.travelling and 0 <= head_window(phase, state.first_index) < state.n_windows:
-        # Fast path for a module: same windows, re-anchored, while they still cover the body.
-        edges = travelling_edges(phase, state.first_index, state.omega_s)
-        if edges[0] <= -0.5 * window_padding(params):
-            return replace(state, temporal_phase=phase, edges=edges, **changes)
-    return with_phase(state, params, phase, **changes)
+    return from_plain(advance_plain(plain_state(state), params, t))

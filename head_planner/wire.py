@@ -5,10 +5,9 @@ One message carries either a shape-based state or the centralized CPG's feedback
 """
 from __future__ import annotations
 
-import numpy as np
-
 from head_planner.cpg import CentralFeedback
-from head_planner.shape_state import ShapeState
+from head_planner.module_side import central_feedback, plain_state  # noqa: F401 (central_feedback re-exported)
+from head_planner.shape_state import ShapeState, from_plain
 from transport import messages
 
 
@@ -42,21 +41,7 @@ def cpg_message(central: CentralFeedback, t: float, robot: str, sender: str, epo
 
 
 def shape_state(msg: messages.ShapeState) -> ShapeState:
-    """The controller-core state of a (validated) shape-based message."""
+    """The controller-core state of a (validated) shape-based message; a module uses plain_state."""
     if msg.basis == "cpg":
         raise ValueError("a CPG message carries no shape state")
-    return ShapeState(
-        t=msg.t, basis=msg.basis, steepness=msg.steepness, gaussian_width=msg.gaussian_width,
-        temporal_phase=msg.temporal_phase, phase_rate=msg.phase_rate, phase_deviation=msg.phase_deviation,
-        phase_deviation_rate=msg.phase_deviation_rate, offset=msg.offset, offset_rate=msg.offset_rate,
-        first_index=msg.first_index, edges=np.array(msg.edges), omega_s=np.array(msg.omega_s),
-        amplitude=np.array(msg.amplitude), omega_s_rate=np.array(msg.omega_s_rate),
-        amplitude_rate=np.array(msg.amplitude_rate),
-    )
-
-
-def central_feedback(msg: messages.ShapeState) -> CentralFeedback:
-    """The centralized CPG feedback of a message of basis "cpg"."""
-    if msg.basis != "cpg":
-        raise ValueError(f"a {msg.basis!r} message carries no CPG feedback")
-    return CentralFeedback(msg.cpg_offset, msg.cpg_offset_rate, msg.mean_signed_torque)
+    return from_plain(plain_state(msg))

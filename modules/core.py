@@ -4,20 +4,21 @@ No Zenoh, no clock: the process hands in the tick's encoder values, the
 shape state to obey and the input ages, and publishes what comes out. The
 setpoint is the controller core's module-side function (head_planner.module_side),
 so a module process computes exactly what the in-process controller computes.
+Nothing here imports numpy (tests/test_module_imports.py): a module computer's
+memory is for its own loop.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
 
-from head_planner import wire
-from head_planner.body import active_joint_arc_lengths, joint_arc_lengths
-from head_planner.controller import controller_params
 from head_planner.cpg import (
     CentralFeedback, NeighborPhase, Oscillator, initial_oscillators, nominal_offset, uniform_spacing,
 )
-from head_planner.module_side import cpg_joint_update, joint_setpoint
+from head_planner.joints import active_arc_length_list, joint_arc_length
+from head_planner.module_side import central_feedback, cpg_joint_update, joint_setpoint, plain_state
 from head_planner.params import CPGParams, ShapeParams
+from head_planner.presets import controller_params
 from modules.policy import HOLDING, OK, STOP_MODES, Deadlines, command_mode, hold_angle, module_status
 from modules.sea import SeaParams, clamp_to_joint_range, sea_external_torque
 from transport import messages
@@ -66,12 +67,12 @@ def make_spec(index: int, n_modules: int, controller: str, overrides: dict | Non
     if not (0 < deadlines.shape_late <= deadlines.shape_grace and deadlines.encoder_timeout > 0):
         raise ValueError(f"deadlines must be positive with shape_late <= shape_grace, got {deadlines}")
     params = controller_params(controller, overrides, initial_phase)  # validates even for pitch modules
-    s = float(joint_arc_lengths(n_modules)[index])
+    s = joint_arc_length(index, n_modules)
     if index % 2:
         return ModuleSpec(index, n_modules, controller, None, s, None, None, None, 1.0 / rate, sea, deadlines,
                           stop_mode)
     position = index // 2
-    n_active = len(active_joint_arc_lengths(n_modules))
+    n_active = len(active_arc_length_list(n_modules))
     previous = index - 2 if position > 0 else None
     following = index + 2 if position + 1 < n_active else None
     return ModuleSpec(index, n_modules, controller, params, s, position, previous, following,
@@ -121,11 +122,11 @@ def initial_neighbor_messages(spec: ModuleSpec, t0: float) -> dict[int, Neighbor
 
 
 def _initial_oscillators(spec: ModuleSpec, t0: float) -> list[Oscillator]:
-    return initial_oscillators(spec.params, active_joint_arc_lengths(spec.n_modules), t0 - spec.dt)
+    return initial_oscillators(spec.params, active_arc_length_list(spec.n_modules), t0 - spec.dt)
 
 
 def eps0(spec: ModuleSpec) -> float:
-    return nominal_offset(spec.params, uniform_spacing(active_joint_arc_lengths(spec.n_modules)))
+    return nominal_offset(spec.params, uniform_spacing(active_arc_length_list(spec.n_modules)))
 
 
 def update(spec: ModuleSpec, state: State, inputs: Inputs) -> tuple[State, Outputs]:
@@ -155,7 +156,7 @@ def _with_core_shape(state: State, msg: messages.ShapeState) -> State:
     key = (msg.sender, msg.epoch, msg.seq, msg.tick)
     if key == state.shape_key:
         return state
-    return replace(state, core_shape=wire.shape_state(msg), shape_key=key)
+    return replace(state, core_shape=plain_state(msg), shape_key=key)
 
 
 def _cpg(spec: ModuleSpec, state: State, inputs: Inputs, torque: float):
@@ -164,7 +165,7 @@ def _cpg(spec: ModuleSpec, state: State, inputs: Inputs, torque: float):
         osc = _initial_oscillators(spec, inputs.t)[spec.active_position]
     e0 = eps0(spec)
     msg = inputs.shape
-    central = wire.central_feedback(msg) if msg is not None and msg.basis == "cpg" else CentralFeedback(e0, 0.0, 0.0)
+    central = central_feedback(msg) if msg is not None and msg.basis == "cpg" else CentralFeedback(e0, 0.0, 0.0)
     osc, setpoint, neighbor = cpg_joint_update(osc, spec.params, e0, central, torque, inputs.output,
                                                inputs.previous, inputs.following, spec.dt)
     return replace(state, oscillator=osc), setpoint, neighbor

@@ -1,4 +1,4 @@
-"""The series-elastic actuator as a module sees it: spring torque from two encoders (numpy-only).
+"""The series-elastic actuator as a module sees it: spring torque from two encoders (plain arithmetic).
 
 Sign convention (one place for it):
   * tau_spring = k (motor - output) is the torque the spring (driven by the motor)
@@ -14,8 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 
 @dataclass(frozen=True)
 class SeaParams:
@@ -27,9 +25,7 @@ class SeaParams:
 
 def sea_external_torque(motor, output, k_spring: float):
     """What a module measures: the environment's torque on its joint, k (output - motor), N*m."""
-    if isinstance(motor, float) and isinstance(output, float):
-        return k_spring * (output - motor)
-    return k_spring * (np.asarray(output, dtype=float) - np.asarray(motor, dtype=float))
+    return k_spring * (output - motor)  # floats, or the world's numpy arrays, alike
 
 
 def clamp_to_joint_range(angle: float, limit: float) -> float:

@@ -1,4 +1,4 @@
-"""`snake module` refuses what it cannot be, with a clear message and exit 2; it imports no physics or plots."""
+"""`snake module` refuses what it cannot be, with a clear message and exit 2; it imports no numpy, physics or plots."""
 import subprocess
 import sys
 
@@ -31,10 +31,10 @@ def test_a_malformed_config_file_exits_2(tmp_path):
     assert code == 2 and f"zenoh config {bad}" in err and "Traceback" not in err, err
 
 
-def test_the_module_process_imports_no_pybullet_or_matplotlib():
+def test_the_module_process_imports_no_numpy_pybullet_or_matplotlib():
     code = ("import sys, snake_cli, modules.process; snake_cli._load(snake_cli.COMMANDS['module']); "
-            "print(sorted({m.split('.')[0] for m in sys.modules} & {'pybullet', 'pybullet_utils', 'matplotlib', "
-            "'sim_world', 'pybullet_data'}))")
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'numpy', 'pybullet', 'pybullet_utils', "
+            "'matplotlib', 'sim_world', 'pybullet_data'}))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
