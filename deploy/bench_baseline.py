@@ -183,7 +183,7 @@ def run_world(args, session, rec: Recorder, stop: Stop) -> None:
     robot = RobotParams() if n == RobotParams().n_modules else RobotParams(n_modules=n)
     config = TrialConfig(controller=args.controller, seed=args.seed, duration=args.duration,
                          pegs=PegParams(kind=args.pegs), control_dt=1.0 / args.rate, robot=robot, stop_on_escape=False)
-    init = initial_conditions(config.seed, config.position_jitter)
+    init = initial_conditions(config)
     pub = publisher(session, f"{p}/world/encoders")
     newest: dict[int, float] = {}
     rx, clock = rec.rx, time.monotonic

@@ -227,9 +227,9 @@ def _nodes(spec: RunSpec, probes: dict[str, Path]):
         nodes += [Node(f"module{i}", "module", (*base, "module", *common, "--index", str(i)), spec.rate, (), 1.0)
                   for i in range(spec.modules)]
         return nodes
-    from sim_world.trial import TrialConfig, initial_conditions
+    from sim_world.trial import start_phase
 
-    phase = initial_conditions(spec.seed, TrialConfig().position_jitter).phase
+    phase = start_phase(spec.seed, spec.pegs, modules=spec.modules)
     options = RunOptions(robot=spec.robot, modules=spec.modules, controller=spec.controller, mode="realtime",
                          rate=spec.rate, seed=spec.seed, duration=3600.0, initial_phase=phase, pegs=spec.pegs,
                          stop_on_escape=False)
@@ -390,9 +390,9 @@ def lockstep_throughput(modules: int, seed: int, duration: float, controller: st
     from deploy.graph import RunOptions
     from deploy.launch import launch
     from sim_world.params import RobotParams
-    from sim_world.trial import TrialConfig, initial_conditions, run_trial
+    from sim_world.trial import TrialConfig, run_trial, start_phase
 
-    phase = initial_conditions(seed, TrialConfig().position_jitter).phase
+    phase = start_phase(seed, modules=modules)
     load_before = load()
     options = RunOptions(modules=modules, controller=controller, mode="lockstep", seed=seed, duration=duration,
                          initial_phase=phase, stop_on_escape=False)

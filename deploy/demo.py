@@ -33,9 +33,9 @@ def demo_main(argv: list[str]) -> int:
     ap.add_argument("--duration", type=float, default=DEMO_LIMIT, help="sim-time limit, s (stops on escape)")
     ap.add_argument("--out", type=Path, default=Path("out"))
     args = ap.parse_args(argv)
-    from sim_world.trial import TrialConfig, initial_conditions
+    from sim_world.trial import start_phase
 
-    phase = initial_conditions(args.seed, TrialConfig().position_jitter).phase
+    phase = start_phase(args.seed)
     options = RunOptions(controller=args.controller, seed=args.seed, duration=args.duration, initial_phase=phase,
                          robot="demo")
     stem = args.out / f"demo_{args.controller}_{args.seed}"

@@ -199,9 +199,9 @@ class LabRun:
 
     def snake_argv(self, name: str) -> list[str]:
         sc = self.sc
-        from sim_world.trial import TrialConfig, initial_conditions
+        from sim_world.trial import start_phase
 
-        phase = initial_conditions(sc.seed, TrialConfig().position_jitter).phase
+        phase = start_phase(sc.seed, modules=sc.modules)
         common = run_argv(sc.controller, sc.modules, "realtime", sc.rate, phase, None, ROBOT)
         py = [sys.executable, "-m", "snake_cli"]
         if name == "world":

@@ -353,12 +353,12 @@ def _tail(path: Path, n: int = 15) -> None:
 
 
 def options_from_args(args) -> RunOptions:
-    from sim_world.trial import initial_conditions, TrialConfig
+    from sim_world.trial import start_phase
 
-    init = initial_conditions(args.seed, TrialConfig().position_jitter)
+    phase = start_phase(args.seed, args.pegs, args.spacing, args.modules)
     return RunOptions(robot=args.robot, modules=args.modules, controller=args.controller, mode=args.mode,
                       rate=args.rate, seed=args.seed, duration=args.duration, pegs=args.pegs, spacing=args.spacing,
-                      overrides=args.overrides, initial_phase=init.phase, input_timeout=args.input_timeout,
+                      overrides=args.overrides, initial_phase=phase, input_timeout=args.input_timeout,
                       stop_on_escape=not args.no_stop_on_escape)
 
 
@@ -394,6 +394,9 @@ def launch_main(argv: list[str]) -> int:
     add_launch_arguments(ap)
     ap.add_argument("--print-graph", action="store_true", help="print the process graph as JSON and exit")
     args = ap.parse_args(argv)
+    if not 2 <= args.modules <= 256:
+        print(f"snake launch: error: --modules must be 2..256, got {args.modules}", file=sys.stderr)
+        return 2
     try:
         options = options_from_args(args)
         graph = build_graph(options)
@@ -403,9 +406,6 @@ def launch_main(argv: list[str]) -> int:
     if args.print_graph:
         print(to_json(graph))
         return 0
-    if not 2 <= args.modules <= 256:
-        print(f"snake launch: error: --modules must be 2..256, got {args.modules}", file=sys.stderr)
-        return 2
     if args.join and not args.hub:
         print("snake launch: error: --join needs --hub ENDPOINT", file=sys.stderr)
         return 2
@@ -424,9 +424,9 @@ def launch_main(argv: list[str]) -> int:
 
 def trial_through_launch(args) -> int:
     """`snake trial --mode lockstep|realtime`: the same trial, distributed (sim_world.cli's flags)."""
-    from sim_world.trial import TrialConfig, initial_conditions
+    from sim_world.trial import start_phase
 
-    phase = initial_conditions(args.seed, TrialConfig().position_jitter).phase
+    phase = start_phase(args.seed, args.pegs, args.spacing)
     options = RunOptions(controller=args.controller, mode=args.mode, seed=args.seed, duration=args.duration,
                          pegs=args.pegs, spacing=args.spacing, overrides=args.overrides, initial_phase=phase)
     out = launch(options, args.json, args.plot)

@@ -151,14 +151,14 @@ def commands_by_tick(commands: list, encoders: list, lockstep: bool, n: int) -> 
 
 def run_config(meta: dict, duration: float):
     from sim_world.process import trial_config
-    from sim_world.trial import TrialConfig, initial_conditions
+    from sim_world.trial import initial_conditions
 
     args = SimpleNamespace(pegs=meta.get("pegs", "irregular"), spacing=meta.get("spacing"),
                            modules=int(meta.get("modules", 18)), controller=meta.get("controller"),
                            seed=int(meta.get("seed", 0)), duration=duration, overrides=meta.get("overrides"),
                            rate=float(meta.get("rate", 200.0)), no_stop_on_escape=True)
     config = trial_config(args)
-    return config, initial_conditions(config.seed, TrialConfig().position_jitter)
+    return config, initial_conditions(config)
 
 
 def resimulate(meta: dict, per_tick: list[dict]) -> dict:

@@ -169,12 +169,29 @@ def fig6_main(argv: list[str] | None = None) -> int:
 
     plot_fig6_bars(rows, floor, args.out / "fig6.png")
     plot_trajectories(results, controllers, args.out / "trajectories.png")
-    best = min(rows, key=lambda r: (-r["escaped"], r["mean_cycles_per_meter"]))["controller"]
+    best = best_compliant(rows)
     plot_best_controller(best, seeds[0], args.duration, args.out)
     print(table)
     print(f"wall time {wall:.0f} s; outputs in {args.out}/ (table.md, table.json, fig6.png, "
-          f"trajectories.png, best_*.png; best controller: {best})")
+          f"trajectories.png, best_*.png; best compliant controller: {best})")
     return 0
+
+
+def best_compliant(rows: list[dict]) -> str:
+    """Most escapes, then lowest mean, among the shape-based controllers with compliant parameters.
+
+    Its shape parameters and windows are what the plots show; an open-loop or CPG
+    controller has none to show, even where it ranks first.
+    """
+    from head_planner.controller import controller_params
+    from head_planner.params import ShapeParams
+
+    def compliant(name: str) -> bool:
+        params = controller_params(name)
+        return isinstance(params, ShapeParams) and bool(params.compliant)
+
+    candidates = [r for r in rows if compliant(r["controller"])] or rows
+    return min(candidates, key=lambda r: (-r["escaped"], r["mean_cycles_per_meter"]))["controller"]
 
 
 def spacing_main(argv: list[str] | None = None) -> int:

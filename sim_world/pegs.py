@@ -1,9 +1,9 @@
 """Peg fields (pure numpy): irregular dart-thrown arrays and square / hexagonal lattices.
 
 A field is a disc of radius `field_radius` around a centre (the outer boundary a trial
-escapes through), filled with vertical pegs, then cleared only where a peg would
-intersect the robot's initial pose (plus a small clearance), so pegs lie along the
-body from the start.
+escapes through), filled with vertical pegs. With the "fit" placement (the default) the
+trial puts the body down between the pegs, as on the paper's board, and no peg moves;
+with "clear" (sessions 1-2) the pegs that the first drawn pose would touch are removed.
 """
 from __future__ import annotations
 
@@ -12,6 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 PEG_KINDS = ("irregular", "square", "hex", "none")
+#: fit: the start pose is drawn until the body lies between the pegs (sim_world.trial);
+#: clear: the first pose is kept and the pegs within reach of it removed, which leaves a
+#: body-shaped corridor where a wave can wiggle in place without grip (README, Fig. 6)
+PLACEMENTS = ("fit", "clear")
 
 
 @dataclass(frozen=True)
@@ -25,7 +29,8 @@ class PegParams:
     #: irregular: target mean spacing 1/sqrt(density); lattices: the lattice spacing
     spacing: float = 0.19
     field_radius: float = 1.5  # m, the outer boundary, about 1.3 body lengths
-    clearance: float = 0.03  # m, free gap kept between the initial body surface and a peg
+    clearance: float = 0.005  # m, free gap kept between the initial body surface and a peg
+    placement: str = "fit"  # PLACEMENTS; "clear" with clearance 0.03 is sessions 1-2's protocol
     max_attempts_per_peg: int = 40  # dart throwing gives up after this many misses per peg
 
 
@@ -95,20 +100,40 @@ def clear_around(pegs: np.ndarray, polyline: np.ndarray, min_distance: float) ->
     return pegs[distance_to_polyline(pegs, polyline) >= min_distance]
 
 
-def make_field(
-    params: PegParams, seed: int, center: np.ndarray, body_axis: np.ndarray, body_radius: float
-) -> np.ndarray:
-    """Peg centres (n, 2): the field of `params` around `center`, cleared around `body_axis`."""
+def peg_field(params: PegParams, seed: int, center: np.ndarray, body_radius: float) -> np.ndarray:
+    """Peg centres (n, 2) of the field of `params` around `center`, before any placement."""
     if params.kind not in PEG_KINDS:
         raise ValueError(f"unknown peg kind {params.kind!r}; choose one of {', '.join(PEG_KINDS)}")
+    if params.placement not in PLACEMENTS:
+        raise ValueError(f"unknown placement {params.placement!r}; choose one of {', '.join(PLACEMENTS)}")
     if params.kind == "none":
         return np.zeros((0, 2))
     if params.kind == "irregular" and params.min_distance - 2 * params.radius <= 2 * body_radius:
         raise ValueError("irregular pegs need a gap (min_distance - 2 radius) wider than the body")
     rng = np.random.default_rng([seed, 0x9E6])
     local = irregular_pegs(params, rng) if params.kind == "irregular" else lattice_pegs(params, rng)
-    pegs = local + np.asarray(center, dtype=float)
-    return clear_around(pegs, body_axis, body_radius + params.radius + params.clearance)
+    return local + np.asarray(center, dtype=float)
+
+
+def start_distance(params: PegParams, body_radius: float) -> float:
+    """Least distance from the initial body axis to a peg centre: radii plus the clearance."""
+    return body_radius + params.radius + params.clearance
+
+
+def body_fits(pegs: np.ndarray, body_axis: np.ndarray, params: PegParams, body_radius: float) -> bool:
+    """True if no peg lies within start_distance of the body axis polyline."""
+    return len(pegs) == 0 or bool(distance_to_polyline(pegs, body_axis).min() >= start_distance(params, body_radius))
+
+
+def make_field(
+    params: PegParams, seed: int, center: np.ndarray, body_axis: np.ndarray, body_radius: float
+) -> np.ndarray:
+    """Peg centres (n, 2): the field of `params` around `center`, cleared around `body_axis`.
+
+    A pose that fits (body_fits) clears nothing: the "fit" placement's field is unchanged.
+    """
+    pegs = peg_field(params, seed, center, body_radius)
+    return clear_around(pegs, body_axis, start_distance(params, body_radius))
 
 
 def outside_field(points: np.ndarray, center: np.ndarray, params: PegParams) -> np.ndarray:

@@ -256,17 +256,11 @@ class Progress:
 
 def trial_config(args):
     """The TrialConfig of these flags: the same fields `snake trial` sets, so the numbers agree."""
-    from sim_world.params import RobotParams
-    from sim_world.pegs import PegParams
-    from sim_world.trial import TrialConfig
+    from sim_world.trial import trial_config as config_for
 
-    pegs = PegParams(kind=args.pegs)
-    if args.spacing is not None:
-        pegs = dataclasses.replace(pegs, spacing=args.spacing)
-    robot = RobotParams() if args.modules == RobotParams().n_modules else RobotParams(n_modules=args.modules)
-    return TrialConfig(controller=args.controller, seed=args.seed, pegs=pegs, duration=args.duration,
-                       overrides=args.overrides, control_dt=1.0 / args.rate, robot=robot,
-                       stop_on_escape=not args.no_stop_on_escape)
+    return config_for(args.seed, args.pegs, args.spacing, args.modules, controller=args.controller,
+                      duration=args.duration, overrides=args.overrides, control_dt=1.0 / args.rate,
+                      stop_on_escape=not args.no_stop_on_escape)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -304,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     log = setup_logging("world", args.verbose)
     stop = StopFlag().install()
-    init = initial_conditions(config.seed, config.position_jitter)
+    init = initial_conditions(config)
     with open_session(conf) as session:
         link = WorldLink(session, args.robot, config.robot.n_modules, config.control_dt)
         try:

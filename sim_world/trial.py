@@ -17,7 +17,7 @@ from head_planner.body import active_joint_arc_lengths, active_joint_indices
 from sim_world.metrics import MetricParams
 from sim_world.geometry import place_body
 from sim_world.params import RobotParams, WorldParams
-from sim_world.pegs import PegParams, make_field
+from sim_world.pegs import PegParams, body_fits, make_field, peg_field
 
 
 @dataclass(frozen=True)
@@ -91,13 +91,48 @@ class TrialResult:
         }
 
 
-def initial_conditions(seed: int, jitter: float) -> InitialConditions:
-    """Random start from the seed: position within `jitter` of the centre, any heading, any phase."""
-    rng = np.random.default_rng([seed, 0x51A])
-    r, a = jitter * np.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * np.pi)
-    return InitialConditions(center=(float(r * np.cos(a)), float(r * np.sin(a))),
-                             heading=float(rng.uniform(0.0, 2.0 * np.pi)),
-                             phase=float(rng.uniform(0.0, 2.0 * np.pi)))
+#: draws of a start pose before a seed's field counts as having no room for the body
+MAX_PLACEMENT_DRAWS = 100_000
+
+
+def initial_conditions(config: TrialConfig) -> InitialConditions:
+    """Random start from the seed: position within `position_jitter` of the centre, any heading, any phase.
+
+    "fit" placement: draws again (the same sequence for the same seed) until the relaxed
+    body lies `pegs.clearance` clear of every peg of the unchanged field, as the robot is
+    put down between the fixed pegs of a board; 100-1,400 draws on seeds 0-39. "clear":
+    the first draw, and build_world removes the pegs the body would touch.
+    """
+    rng = np.random.default_rng([config.seed, 0x51A])
+    pegs, radius = None, 0.5 * config.robot.diameter
+    for _ in range(MAX_PLACEMENT_DRAWS):
+        r, a = config.position_jitter * np.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * np.pi)
+        init = InitialConditions(center=(float(r * np.cos(a)), float(r * np.sin(a))),
+                                 heading=float(rng.uniform(0.0, 2.0 * np.pi)),
+                                 phase=float(rng.uniform(0.0, 2.0 * np.pi)))
+        if config.pegs.placement == "clear" or config.pegs.kind == "none":
+            return init
+        if pegs is None:
+            pegs = peg_field(config.pegs, config.seed, (0.0, 0.0), radius)
+        _, axis = place_body(config.robot, init.center, init.heading, initial_joint_angles(config, init))
+        if body_fits(pegs, axis, config.pegs, radius):
+            return init
+    raise ValueError(f"seed {config.seed}: no start pose among the {config.pegs.kind} pegs in "
+                     f"{MAX_PLACEMENT_DRAWS} draws (spacing {config.pegs.spacing} m, clearance "
+                     f"{config.pegs.clearance} m); use a sparser field or placement 'clear'")
+
+
+def trial_config(seed: int, pegs: str = "irregular", spacing: float | None = None, modules: int | None = None,
+                 **fields) -> TrialConfig:
+    """The TrialConfig of a run's flags (peg kind and spacing, module count), as every process builds it."""
+    peg_params = PegParams(kind=pegs) if spacing is None else PegParams(kind=pegs, spacing=spacing)
+    robot = RobotParams() if modules in (None, RobotParams().n_modules) else RobotParams(n_modules=modules)
+    return TrialConfig(seed=seed, pegs=peg_params, robot=robot, **fields)
+
+
+def start_phase(seed: int, pegs: str = "irregular", spacing: float | None = None, modules: int | None = None) -> float:
+    """The initial phase of a trial's start pose: what a launcher hands the head and the modules."""
+    return initial_conditions(trial_config(seed, pegs, spacing, modules)).phase
 
 
 def initial_joint_angles(config: TrialConfig, init: InitialConditions) -> np.ndarray:
@@ -115,7 +150,7 @@ def initial_joint_angles(config: TrialConfig, init: InitialConditions) -> np.nda
 
 
 def build_world(config: TrialConfig, init: InitialConditions, timers: dict | None = None):
-    """The world of a trial: relaxed body at the initial conditions, pegs cleared around it."""
+    """The world of a trial: relaxed body at the initial conditions among the pegs (cleared around it: "clear")."""
     from sim_world.world import SnakeWorld  # PyBullet only here
 
     robot = config.robot
@@ -141,7 +176,7 @@ def run_trial(config: TrialConfig, controller=None, timers: dict | None = None) 
     wall time per part (PyBullet calls, controller) for `snake bench world`.
     """
     wall0 = time.perf_counter()
-    init = initial_conditions(config.seed, config.position_jitter)
+    init = initial_conditions(config)
     ctrl = controller if controller is not None else make_named_controller(config, init)
     step_controller = ctrl.step
     if timers is not None:

@@ -11,7 +11,7 @@ from sim_world.trial import TrialConfig, initial_conditions, make_named_controll
 
 def run(kick_newtons: float):
     config = TrialConfig(controller="serpenoid", seed=4, duration=3.0, pegs=PegParams(kind="none"))
-    init = initial_conditions(config.seed, config.position_jitter)
+    init = initial_conditions(config)
     ctrl = make_named_controller(config, init)
 
     def kick(world, tick, markers):
@@ -39,7 +39,7 @@ def test_a_gentle_push_is_not():
 def free_motion(controller: str, seconds: float = 3.0) -> tuple[float, float]:
     """(max piece speed m/s, max |spring torque| N*m) after the first 0.5 s, no pegs."""
     config = TrialConfig(controller=controller, seed=9, duration=seconds, pegs=PegParams(kind="none"))
-    init = initial_conditions(config.seed, config.position_jitter)
+    init = initial_conditions(config)
     ctrl = make_named_controller(config, init)
     seen = {"speed": 0.0, "torque": 0.0}
 

@@ -57,7 +57,7 @@ class StepOnly:
 
 def test_the_runner_drives_the_controller_only_through_step_once_per_tick():
     config = TrialConfig(controller="amp-wave-phase", seed=2, duration=1.0)
-    init = initial_conditions(config.seed, config.position_jitter)
+    init = initial_conditions(config)
     joint_s = (np.arange(0, 18, 2) + 0.5) / 18
     spy = StepOnly(make_controller("amp-wave-phase", joint_s=joint_s, initial_phase=init.phase))
     wrapped = run_trial(config, controller=spy)
