@@ -405,6 +405,9 @@ def run_realtime(h: HeadProcess, stop: StopFlag) -> None:
     """
     spec = h.spec
     clock = FixedRate(spec.dt)
+    # The wave starts with the robot's first feedback: until then the initial state is held, so
+    # the modules' first setpoints are the start pose, however long the others took to come up.
+    robot_heard = not h.active
     if h.active:
         h.state = initial_state(spec, 0.0)
     while not stop:
@@ -425,7 +428,9 @@ def run_realtime(h: HeadProcess, stop: StopFlag) -> None:
                 h.status(now, h.args.feedback_timeout)
                 continue
             h.take_over(reason, now)
-        elif h.last_broadcast is not None:
+            robot_heard = True
+        elif h.last_broadcast is not None and (robot_heard or h.last_feedback):
+            robot_heard = True
             fresh = {i: h.last_feedback[i][0] for i in h.track(now)}
             torques, angles = joint_inputs(spec, fresh)
             h.state = step(spec, h.state, torques, angles, h.state.t, spec.dt)

@@ -16,8 +16,8 @@ command source differs:
   the modes applied are recorded (the fault harness checks every joint stayed
   within its limits). ``--wait-for-all`` starts the clock only when every
   process holds its token, as lockstep does.
-A module that stops sending keeps its motor at its last command, as a motor
-driver would. Progress goes to stdout as one JSON object per line (the
+A module that stops sending keeps its motor at its last command, and a motor that
+has had none yet holds its start angle, as a motor driver would. Progress goes to stdout as one JSON object per line (the
 launcher's status line); the result is the JSON `snake trial` writes.
 """
 from __future__ import annotations
@@ -127,13 +127,22 @@ def apply(command: np.ndarray, msg: MotorCommand, output_angle: float) -> None:
     command[msg.index] = output_angle if msg.mode == "limp" else msg.motor_angle
 
 
+def held_start_pose(command: np.ndarray | None, enc) -> np.ndarray:
+    """The command vector; before any command, every motor holds where it stands, as a driver does.
+
+    (Zeros there once snapped a body started in its wave, 5 mm from the pegs, toward
+    straight: realtime runs stopped as unstable within 0.6 s.)
+    """
+    return np.array(enc.motor, dtype=float) if command is None else command
+
+
 class LockstepSource:
     """Tick k's commands, waited for; see the module docstring."""
 
     def __init__(self, link: WorldLink, stop: StopFlag, input_timeout: float, resend: float):
         self.link, self.stop = link, stop
         self.input_timeout, self.resend = input_timeout, resend
-        self.command = np.zeros(link.n)
+        self.command: np.ndarray | None = None  # held_start_pose at tick 0
         self.missed: set[int] = set()
         self.waits: list[float] = []  # s from publishing tick k to the last command of tick k
 
@@ -163,6 +172,7 @@ class LockstepSource:
             return None
         self.waits.append(time.monotonic() - start)
         self.missed = {m for m in range(link.n) if m not in got}
+        self.command = held_start_pose(self.command, enc)
         for msg in got.values():
             apply(self.command, msg, float(enc.output[msg.index]))
         return self.command
@@ -176,7 +186,7 @@ class RealtimeSource:
         # physics time keeps up with the wall clock: late ticks are made up (up to CATCH_UP_S)
         self.clock = FixedRate(dt, catch_up=CATCH_UP_S)
         self.stale_ticks = max(1, int(round(STALE_COMMAND_S / dt)))
-        self.command = np.zeros(link.n)
+        self.command: np.ndarray | None = None  # held_start_pose at tick 0
         self.applied: dict[int, MotorCommand] = {}  # module -> the command in force
         self.waits: list[float] = []
         self.ages: list[float] = []  # s, age of the newest command of module 0 at each tick
@@ -201,6 +211,7 @@ class RealtimeSource:
                 continue
             self.applied[msg.index] = msg
             self.modes[msg.mode] = self.modes.get(msg.mode, 0) + 1
+        self.command = held_start_pose(self.command, enc)
         for msg in self.applied.values():
             apply(self.command, msg, float(enc.output[msg.index]))
             self.max_abs_command = max(self.max_abs_command, abs(float(self.command[msg.index])))
