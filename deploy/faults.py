@@ -126,6 +126,9 @@ SCENARIOS = {s.name: s for s in (
        Fault("kill", 1.0, target=8), modules=18, duration=40.0, stop_on_escape=True, rate=100.0),
     _s("escape-loss-10", "18 modules at 100 Hz, 10 % loss on every link", Fault("loss", 0.0, 1e9, amount=10),
        modules=18, duration=40.0, stop_on_escape=True, rate=100.0),
+    _s("escape-loss-10-udp", "escape-loss-10 over udp/ endpoints (a lost packet is not retransmitted)",
+       Fault("loss", 0.0, 1e9, amount=10), modules=18, duration=40.0, stop_on_escape=True, rate=100.0,
+       transport="udp"),
 )}
 DEFAULT_SET = ("baseline", "module-kill-restart", "module-freeze", "module-partition", "loss-10", "loss-30",
                "head-kill-standby", "head-kill-alone", "head-partition", "world-kill", "flood", "head-bandwidth",

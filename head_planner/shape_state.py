@@ -12,7 +12,6 @@ from head_planner.window_edges import maintain_windows, travelling_edges
 from head_planner.windows import fixed_edges
 
 
-
 @dataclass(frozen=True)
 class ShapeState:
     """Everything needed to evaluate the shape at any s and to dead-reckon it forward.

@@ -222,5 +222,23 @@ def spacing_main(argv: list[str] | None = None) -> int:
     from sim_world.bench_plots import plot_spacing
 
     plot_spacing(results, controllers, kinds, args.spacings, args.out / "spacing.png")
-    print(f"outputs in {args.out}/ (spacing.json, spacing.png)")
+    (args.out / "table.md").write_text(spacing_table(results, controllers, kinds, args.spacings, seeds))
+    print(f"outputs in {args.out}/ (table.md, spacing.json, spacing.png)")
     return 0
+
+
+def spacing_table(results: list[dict], controllers: list[str], kinds, spacings, seeds) -> str:
+    """Markdown: mean cycles per metre (escapes of the seeds) per lattice, controller and spacing."""
+    lines = [f"Seeds {seeds[0]}-{seeds[-1]} per point: mean cycles per metre (escapes of {len(seeds)}).", "",
+             "| lattice | controller | " + " | ".join(f"{x:.2f} m" for x in spacings) + " |",
+             "|---|---|" + "---|" * len(spacings)]
+    for kind in kinds:
+        for name in controllers:
+            cells = []
+            for spacing in spacings:
+                point = [r for r in results
+                         if r["kind"] == kind and r["controller"] == name and abs(r["spacing"] - spacing) < 1e-9]
+                mean = sum(r["cycles_per_meter"] for r in point) / max(len(point), 1)
+                cells.append(f"{mean:.1f} ({sum(bool(r['escaped']) for r in point)}/{len(point)})")
+            lines.append(f"| {kind} | {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

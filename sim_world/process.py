@@ -17,8 +17,9 @@ command source differs:
   within its limits). ``--wait-for-all`` starts the clock only when every
   process holds its token, as lockstep does.
 A module that stops sending keeps its motor at its last command, and a motor that
-has had none yet holds its start angle, as a motor driver would. Progress goes to stdout as one JSON object per line (the
-launcher's status line); the result is the JSON `snake trial` writes.
+has had none yet holds its start angle, as a motor driver would. Progress goes to
+stdout as one JSON object per line (the launcher's status line); the result is the
+JSON `snake trial` writes.
 """
 from __future__ import annotations
 

@@ -68,3 +68,43 @@ def test_bad_fields_raise():
     with pytest.raises(ValueError, match="wider than the body"):
         make_field(dataclasses.replace(PegParams(), min_distance=0.085), 0, (0, 0), _axis(), R.diameter / 2)
     assert make_field(PegParams(kind="none"), 0, (0, 0), _axis(), R.diameter / 2).shape == (0, 2)
+
+
+@pytest.mark.parametrize("kind", ["irregular", "hex", "square"])
+def test_the_fit_placement_puts_the_body_between_unchanged_pegs(kind):
+    from sim_world.pegs import peg_field
+    from sim_world.trial import TrialConfig, initial_conditions, initial_joint_angles
+
+    for seed in (0, 10000, 10003):
+        config = TrialConfig(seed=seed, pegs=PegParams(kind=kind))
+        init = initial_conditions(config)
+        assert np.hypot(*init.center) <= config.position_jitter
+        axis = place_body(R, init.center, init.heading, initial_joint_angles(config, init))[1]
+        field = peg_field(config.pegs, seed, (0, 0), R.diameter / 2)
+        built = make_field(config.pegs, seed, (0, 0), axis, R.diameter / 2)
+        np.testing.assert_array_equal(built, field)  # no peg removed for the robot
+        gap = distance_to_polyline(field, axis).min() - R.diameter / 2 - config.pegs.radius
+        assert config.pegs.clearance <= gap < 0.15  # clear of every peg, and among them
+
+
+def test_the_clear_placement_keeps_the_first_draw_and_removes_pegs():
+    from sim_world.trial import TrialConfig, initial_conditions
+
+    fit = TrialConfig(seed=2)
+    clear = TrialConfig(seed=2, pegs=PegParams(placement="clear", clearance=0.03))
+    assert initial_conditions(fit) != initial_conditions(clear)  # seed 2's first draw touches pegs
+    assert initial_conditions(clear) == initial_conditions(dataclasses.replace(clear, pegs=PegParams(kind="none")))
+
+
+def test_a_field_without_room_for_the_body_is_a_clear_error():
+    from sim_world import trial
+
+    crowded = trial.TrialConfig(seed=1, pegs=PegParams(kind="square", spacing=0.09))
+    with pytest.raises(ValueError, match="no start pose among the square pegs"):
+        old, trial.MAX_PLACEMENT_DRAWS = trial.MAX_PLACEMENT_DRAWS, 200
+        try:
+            trial.initial_conditions(crowded)
+        finally:
+            trial.MAX_PLACEMENT_DRAWS = old
+    with pytest.raises(ValueError, match="unknown placement"):
+        trial.initial_conditions(trial.TrialConfig(pegs=PegParams(placement="tossed")))

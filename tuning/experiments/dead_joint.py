@@ -1,0 +1,45 @@
+"""Experiment (session 3): a dead module 8 in one process, from t = 1 s. Its torque leaves
+the shape force (NaN, as the distributed head does for a silent module) and its joint holds
+its last command or goes limp. `python tuning/experiments/dead_joint.py hold|limp FIRST_SEED N`.
+"""
+import sys, time, statistics
+import numpy as np
+from multiprocessing import Pool
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[2]))
+
+def one(args):
+    seed, mode = args
+    from sim_world.trial import TrialConfig, initial_conditions, make_named_controller
+    from sim_world.loop import run_loop
+    from modules.sea import sea_external_torque
+    from head_planner.body import active_joint_indices
+    cfg = TrialConfig(controller="amp-wave-phase", seed=seed, duration=40.0, control_dt=0.01)
+    init = initial_conditions(cfg)
+    ctrl = make_named_controller(cfg, init)
+    robot = cfg.robot
+    active = active_joint_indices(robot.n_modules)
+    command = np.zeros(robot.n_modules)
+    dead, held = 8, [None]
+    def source(tick, enc):
+        tau = sea_external_torque(enc.motor, enc.output, robot.k_spring)
+        tau_a = tau[active].copy()
+        if enc.t >= 1.0:
+            tau_a[list(active).index(dead)] = np.nan
+        command[active] = np.asarray(ctrl.step(enc.output[active], tau_a, enc.t, cfg.control_dt), dtype=float)
+        if enc.t >= 1.0:
+            if held[0] is None:
+                held[0] = float(prev[dead])
+            command[dead] = held[0] if mode == "hold" else float(enc.output[dead])
+        prev[:] = command
+        return command
+    prev = np.zeros(robot.n_modules)
+    r = run_loop(cfg, init, source, ctrl.omega_t)
+    return seed, r.cycles_per_meter, r.escaped, r.unstable
+
+if __name__ == "__main__":
+    mode = sys.argv[1]; s0 = int(sys.argv[2]); n = int(sys.argv[3])
+    t = time.time()
+    with Pool(2) as p:
+        res = p.map(one, [(s, mode) for s in range(s0, s0 + n)], chunksize=1)
+    print(mode, f"escaped {sum(r[2] for r in res)}/{n} median {statistics.median(r[1] for r in res):.1f} wall {time.time()-t:.0f}s")
+    print("  ", " ".join(f"{s}:{'E' if e else ('U' if u else '-')}{c:.1f}" for s, c, e, u in res))
