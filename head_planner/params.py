@@ -97,12 +97,13 @@ class CPGParams:
 
     wave: WaveParams = field(default_factory=WaveParams)
     feedback: str = "central"  # "central" (13-14), "decentral" (15-16) or "none"
-    # Tuned on seeds 0-7 by `snake bench tune` (README): cpg-central's values.
-    coupling: float = 1.39  # w of eq. (2), 1/s
+    # Re-tuned (third round, README) on seeds 0-9 by `snake bench tune` with the body placed
+    # between the pegs: the best sample for both CPGs (the first round's were w 1.39/3.48).
+    coupling: float = 9.57  # w of eq. (2), 1/s
     amplitude_rate: float = 10.0  # a of eq. (3), 1/s
     offset_gains: Admittance = Admittance(mass=0.05, damping=0.6, stiffness=1.0)  # Mε, Bε, Kε
-    offset_feedback_gain: float = 0.185  # multiplies the torque term of (13)/(15)
-    amplitude_feedback_gain: float = 2.26  # multiplies the torque term of (14)/(16)
+    offset_feedback_gain: float = 0.0495  # multiplies the torque term of (13)/(15)
+    amplitude_feedback_gain: float = 0.159  # multiplies the torque term of (14)/(16)
     offset_bounds: tuple = (0.02, 1.5)  # rad between neighbours
     amplitude_bounds: tuple = (0.0, math.pi / 2)
     initial_phase: float = 0.0

@@ -17,8 +17,7 @@ _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0}),
     "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"})}),
     "cpg-central": (CPGParams, {"feedback": "central"}),
-    "cpg-decentral": (CPGParams, {"feedback": "decentral", "coupling": 3.48, "offset_feedback_gain": 2.41,
-                                  "amplitude_feedback_gain": 0.624}),
+    "cpg-decentral": (CPGParams, {"feedback": "decentral"}),
 }
 CONTROLLER_NAMES = tuple(_PRESETS)
 
