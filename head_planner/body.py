@@ -4,13 +4,14 @@ from __future__ import annotations
 import numpy as np
 
 from head_planner.joints import (  # noqa: F401 (re-exported)
-    DEFAULT_MODULES, MODULE_LENGTH_M, active_arc_length_list, active_joint_list, joint_arc_length,
+    DEFAULT_MODULES, MODULE_LENGTH_M, active_arc_length_list, active_joint_list, module_count,
 )
 
 
 def joint_arc_lengths(n_modules: int = DEFAULT_MODULES) -> np.ndarray:
     """s of every module's joint: evenly spaced, half a module from each end, s in (0, 1)."""
-    return np.array([joint_arc_length(i, n_modules) for i in range(max(n_modules, 1))])  # n < 2 raises
+    n = module_count(n_modules)
+    return (np.arange(n) + 0.5) / n  # the same floats as joints.joint_arc_length
 
 
 def active_joint_indices(n_modules: int = DEFAULT_MODULES) -> np.ndarray:

@@ -10,11 +10,16 @@ MODULE_LENGTH_M = 0.0639
 DEFAULT_MODULES = 18
 
 
-def joint_arc_length(index: int, n_modules: int = DEFAULT_MODULES) -> float:
-    """s of module `index`'s joint: evenly spaced, half a module from each end, s in (0, 1)."""
+def module_count(n_modules: int) -> int:
+    """n_modules, if a snake can have that many; raises ValueError otherwise."""
     if n_modules < 2:
         raise ValueError(f"a snake needs at least 2 modules, got {n_modules}")
-    return (index + 0.5) / n_modules
+    return n_modules
+
+
+def joint_arc_length(index: int, n_modules: int = DEFAULT_MODULES) -> float:
+    """s of module `index`'s joint: evenly spaced, half a module from each end, s in (0, 1)."""
+    return (index + 0.5) / module_count(n_modules)
 
 
 def active_joint_list(n_modules: int = DEFAULT_MODULES) -> list[int]:

@@ -14,7 +14,7 @@ from functools import cached_property
 
 from head_planner.cpg import CentralFeedback, NeighborPhase, Oscillator, oscillator_step
 from head_planner.params import CPGParams, ShapeParams, TRAVELLING_BASES, window_births, window_padding
-from head_planner.window_edges import head_window, maintain_windows, travelling_edges
+from head_planner.window_edges import edge_phases, head_window, maintain_windows, travelling_edges
 
 #: Time differences below this are float rounding of the same tick, not elapsed time (s).
 CLOCK_RESOLUTION = 1e-9
@@ -48,16 +48,9 @@ class PlainShapeState:
         return self.basis in TRAVELLING_BASES
 
     @cached_property
-    def edge_phases(self) -> tuple:
-        """Phase at each window edge: kπ for travelling windows, accumulated from the head otherwise."""
-        if self.travelling:
-            return tuple((self.first_index + j) * math.pi for j in range(len(self.edges)))
-        start = -self.temporal_phase + self.omega_s[0] * self.edges[0]  # so that φ(0) = -Ωt
-        accumulated, phases = 0.0, [start]
-        for w, a, b in zip(self.omega_s, self.edges, self.edges[1:]):
-            accumulated += w * (b - a)
-            phases.append(start + accumulated)
-        return tuple(phases)
+    def edge_phases(self) -> list[float]:
+        """Phase at each window edge (window_edges.edge_phases)."""
+        return edge_phases(self.travelling, self.first_index, self.temporal_phase, self.omega_s, self.edges)
 
 
 _FIELDS = tuple(f.name for f in fields(PlainShapeState))

@@ -1,13 +1,12 @@
 """Shape function h(σ) (eqs. 1, 10-12) and its analytic Jacobian J = ∂h/∂σ (eq. 8)."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from head_planner.shape_state import ShapeState
-from head_planner.window_edges import head_window
+from head_planner.window_edges import edge_phases as window_edge_phases, head_window
 from head_planner.windows import sigmoid, travelling_edge_derivatives
 
 
@@ -20,11 +19,9 @@ def _gaussian_weights(state: ShapeState, s: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def edge_phases(state: ShapeState) -> np.ndarray:
-    """Phase at each window edge: kπ for travelling windows, accumulated from the head otherwise."""
-    if state.travelling:
-        return (state.first_index + np.arange(state.n_windows + 1)) * math.pi
-    start = -state.temporal_phase + state.omega_s[0] * state.edges[0]  # so that φ(0) = -Ωt
-    return start + np.concatenate(([0.0], np.cumsum(state.omega_s * np.diff(state.edges))))
+    """Phase at each window edge (window_edges.edge_phases, as an array)."""
+    return np.array(window_edge_phases(state.travelling, state.first_index, state.temporal_phase,
+                                       state.omega_s.tolist(), state.edges.tolist()))
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,19 @@ def head_window(temporal_phase: float, first_index: int) -> int:
     return math.floor(-temporal_phase / math.pi) - first_index
 
 
+def edge_phases(travelling: bool, first_index: int, temporal_phase: float, omega_s: Sequence[float],
+                edges: Sequence[float]) -> list[float]:
+    """Phase at each window edge: kπ for travelling windows, accumulated from the head otherwise."""
+    if travelling:
+        return [(first_index + j) * math.pi for j in range(len(edges))]
+    start = -temporal_phase + omega_s[0] * edges[0]  # so that φ(0) = -Ωt
+    accumulated, phases = 0.0, [start]
+    for w, a, b in zip(omega_s, edges, edges[1:]):
+        accumulated += w * (b - a)
+        phases.append(start + accumulated)
+    return phases
+
+
 def travelling_edges(temporal_phase: float, first_index: int, omega_s: Sequence[float]) -> list[float]:
     """Edges (W+1) of travelling windows: zero crossings of the sharp-window shape."""
     h = head_window(temporal_phase, first_index)

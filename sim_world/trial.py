@@ -95,7 +95,7 @@ class TrialResult:
 MAX_PLACEMENT_DRAWS = 100_000
 
 
-def initial_conditions(config: TrialConfig) -> InitialConditions:
+def initial_conditions(config: TrialConfig, max_draws: int = MAX_PLACEMENT_DRAWS) -> InitialConditions:
     """Random start from the seed: position within `position_jitter` of the centre, any heading, any phase.
 
     "fit" placement: draws again (the same sequence for the same seed) until the relaxed
@@ -105,7 +105,7 @@ def initial_conditions(config: TrialConfig) -> InitialConditions:
     """
     rng = np.random.default_rng([config.seed, 0x51A])
     pegs, radius = None, 0.5 * config.robot.diameter
-    for _ in range(MAX_PLACEMENT_DRAWS):
+    for _ in range(max_draws):
         r, a = config.position_jitter * np.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * np.pi)
         init = InitialConditions(center=(float(r * np.cos(a)), float(r * np.sin(a))),
                                  heading=float(rng.uniform(0.0, 2.0 * np.pi)),
@@ -118,7 +118,7 @@ def initial_conditions(config: TrialConfig) -> InitialConditions:
         if body_fits(pegs, axis, config.pegs, radius):
             return init
     raise ValueError(f"seed {config.seed}: no start pose among the {config.pegs.kind} pegs in "
-                     f"{MAX_PLACEMENT_DRAWS} draws (spacing {config.pegs.spacing} m, clearance "
+                     f"{max_draws} draws (spacing {config.pegs.spacing} m, clearance "
                      f"{config.pegs.clearance} m); use a sparser field or placement 'clear'")
 
 

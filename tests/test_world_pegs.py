@@ -101,10 +101,6 @@ def test_a_field_without_room_for_the_body_is_a_clear_error():
 
     crowded = trial.TrialConfig(seed=1, pegs=PegParams(kind="square", spacing=0.09))
     with pytest.raises(ValueError, match="no start pose among the square pegs"):
-        old, trial.MAX_PLACEMENT_DRAWS = trial.MAX_PLACEMENT_DRAWS, 200
-        try:
-            trial.initial_conditions(crowded)
-        finally:
-            trial.MAX_PLACEMENT_DRAWS = old
+        trial.initial_conditions(crowded, max_draws=200)
     with pytest.raises(ValueError, match="unknown placement"):
         trial.initial_conditions(trial.TrialConfig(pegs=PegParams(placement="tossed")))

@@ -18,8 +18,9 @@ def one(args):
     ctrl = make_named_controller(cfg, init)
     robot = cfg.robot
     active = active_joint_indices(robot.n_modules)
-    command = np.zeros(robot.n_modules)
-    dead, held = 8, [None]
+    command, previous = np.zeros(robot.n_modules), np.zeros(robot.n_modules)
+    dead, held = 8, []
+
     def source(tick, enc):
         tau = sea_external_torque(enc.motor, enc.output, robot.k_spring)
         tau_a = tau[active].copy()
@@ -27,12 +28,12 @@ def one(args):
             tau_a[list(active).index(dead)] = np.nan
         command[active] = np.asarray(ctrl.step(enc.output[active], tau_a, enc.t, cfg.control_dt), dtype=float)
         if enc.t >= 1.0:
-            if held[0] is None:
-                held[0] = float(prev[dead])
+            if not held:
+                held.append(float(previous[dead]))  # the last command before the death
             command[dead] = held[0] if mode == "hold" else float(enc.output[dead])
-        prev[:] = command
+        previous[:] = command
         return command
-    prev = np.zeros(robot.n_modules)
+
     r = run_loop(cfg, init, source, ctrl.omega_t)
     return seed, r.cycles_per_meter, r.escaped, r.unstable
 
