@@ -40,6 +40,7 @@ from deploy.args import run_argv
 from deploy.graph import ZENOH_RUNTIME
 from deploy.launch import raise_world_priority, signal_group
 from deploy.netlab import Netlab, NetlabError, available
+from deploy.tcp_tuning import SYSCTLS
 
 ROOT = Path(__file__).resolve().parents[1]
 PORT = 7447
@@ -87,6 +88,7 @@ class Scenario:
     stop_on_escape: bool = False
     rate: float = 200.0  # Hz, every process's control rate
     shape_grace: float | None = None  # s a module dead-reckons a late broadcast (None: its default)
+    tcp_tuned: bool = True  # the hosts get deploy.tcp_tuning's kernel settings, as `snake deploy` installs
 
 
 def _s(name, doc, *faults, **kw) -> Scenario:
@@ -126,6 +128,9 @@ SCENARIOS = {s.name: s for s in (
        Fault("kill", 1.0, target=8), modules=18, duration=40.0, stop_on_escape=True, rate=100.0),
     _s("escape-loss-10", "18 modules at 100 Hz, 10 % loss on every link", Fault("loss", 0.0, 1e9, amount=10),
        modules=18, duration=40.0, stop_on_escape=True, rate=100.0),
+    _s("escape-loss-10-untuned", "escape-loss-10 on hosts without deploy.tcp_tuning (Linux's 200 ms RTO floor)",
+       Fault("loss", 0.0, 1e9, amount=10), modules=18, duration=40.0, stop_on_escape=True, rate=100.0,
+       tcp_tuned=False),
     _s("escape-loss-10-udp", "escape-loss-10 over udp/ endpoints (a lost packet is not retransmitted)",
        Fault("loss", 0.0, 1e9, amount=10), modules=18, duration=40.0, stop_on_escape=True, rate=100.0,
        transport="udp"),
@@ -168,7 +173,7 @@ class LabRun:
             if any(f.kind == "flood" for f in self.sc.faults):
                 names.append("flood")
             for n in names:
-                self.lab.add_host(n)
+                self.lab.add_host(n, SYSCTLS if self.sc.tcp_tuned else None)
         except BaseException:
             self.lab.__exit__(None, None, None)
             raise

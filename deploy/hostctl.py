@@ -9,7 +9,9 @@ broken release cannot break its own rollback. Commands:
   ``current`` := ``releases/RELEASE``, each by creating a new symlink and
   ``rename(2)``-ing it over the old one (atomic: a process or a reader sees the
   old or the new release, never a missing or half-written link); under systemd
-  the release's units are installed into /etc/systemd/system. Then restarts.
+  the release's units are installed into /etc/systemd/system; its kernel settings
+  (``sysctl/``, deploy/tcp_tuning.py) are applied, and kept in /etc/sysctl.d under
+  systemd. Then restarts.
 - ``rollback``: ``current`` := ``previous`` (or the newest release older than
   current), the same way, then restarts.
 - ``start | stop | restart``: the services of the current release
@@ -41,6 +43,8 @@ import sys
 import time
 
 SYSTEMD_DIR = "/etc/systemd/system"
+SYSCTL_DIR = "/etc/sysctl.d"
+PROC_SYS = "/proc/sys"
 
 
 # -- unit files -----------------------------------------------------------------------
@@ -257,6 +261,49 @@ def install_units(h: Host) -> None:
     _systemctl("daemon-reload")
 
 
+def parse_sysctl(text: str) -> dict[str, str]:
+    """A sysctl.d file's ``key = value`` lines."""
+    out = {}
+    for raw in text.splitlines():
+        line = raw.strip()
+        if line and not line.startswith(("#", ";")):
+            key, _, value = line.partition("=")
+            out[key.strip()] = value.strip()
+    return out
+
+
+def apply_sysctls(h: Host, systemd: bool, proc_sys: str = PROC_SYS, sysctl_dir: str = SYSCTL_DIR) -> dict:
+    """The release's kernel settings (deploy/tcp_tuning.py), now and, under systemd, at every boot.
+
+    Written to /proc/sys directly (no procps needed; in a network namespace they are that
+    namespace's). A setting the host refuses is reported, not fatal: the robot runs without it,
+    only its TCP loss recovery is slower.
+    """
+    conf_dir = os.path.join(h.current, "sysctl")
+    if not os.path.isdir(conf_dir):
+        return {}
+    applied, refused = {}, {}
+    for name in sorted(os.listdir(conf_dir)):
+        path = os.path.join(conf_dir, name)
+        with open(path) as f:
+            settings = parse_sysctl(f.read())
+        if systemd:
+            shutil.copyfile(path, os.path.join(sysctl_dir, name + ".tmp"))
+            os.replace(os.path.join(sysctl_dir, name + ".tmp"), os.path.join(sysctl_dir, name))
+        for key, value in settings.items():
+            try:
+                fd = os.open(os.path.join(proc_sys, *key.split(".")), os.O_WRONLY | os.O_TRUNC)  # never creates one
+                try:
+                    os.write(fd, value.encode())
+                finally:
+                    os.close(fd)
+                applied[key] = value
+            except OSError as err:
+                refused[key] = err.strerror or str(err)
+                print(f"snake-hostctl: warning: {key} = {value} not applied: {refused[key]}", file=sys.stderr)
+    return {"applied": applied, "refused": refused}
+
+
 def stop(h: Host, old_services: list[str] | None = None) -> None:
     try:
         m = h.manifest()
@@ -314,10 +361,12 @@ def activate(h: Host, release: str) -> dict:
     if old and old != release:
         h.switch(h.previous, old)
     h.switch(h.current, release)
-    if h.manifest()["service_manager"] == "systemd":
+    systemd = h.manifest()["service_manager"] == "systemd"
+    if systemd:
         install_units(h)
+    sysctl = apply_sysctls(h, systemd)
     start(h, old_services)
-    return status(h)
+    return dict(status(h), sysctl=sysctl)
 
 
 def _services_of(h: Host, release: str | None) -> list[str]:
@@ -344,10 +393,12 @@ def rollback(h: Host) -> dict:
     h.switch(h.current, target)
     if cur:
         h.switch(h.previous, cur)  # a second rollback returns (a roll forward)
-    if h.manifest()["service_manager"] == "systemd":
+    systemd = h.manifest()["service_manager"] == "systemd"
+    if systemd:
         install_units(h)
+    sysctl = apply_sysctls(h, systemd)
     start(h, old_services)
-    return status(h)
+    return dict(status(h), sysctl=sysctl)
 
 
 def prune(h: Host, keep: int) -> list[str]:

@@ -76,7 +76,8 @@ class Netlab:
     def __exit__(self, *exc) -> None:
         self.remove()
 
-    def add_host(self, name: str) -> Host:
+    def add_host(self, name: str, sysctls: dict[str, str] | None = None) -> Host:
+        """A host on the switch; ``sysctls`` (per-namespace kernel settings, e.g. TCP's) set in it."""
         n = len(self.hosts) + 1
         if n > 250:
             raise NetlabError("a lab holds at most 250 hosts")
@@ -88,6 +89,9 @@ class Netlab:
         address = f"10.{self.net}.0.{n}"
         _run("ip", "-n", netns, "addr", "add", f"{address}/24", "dev", veth)
         _run("ip", "-n", netns, "link", "set", veth, "up")
+        for key, value in (sysctls or {}).items():  # /proc/sys/net is the writer's namespace's (no procps needed)
+            path = "/proc/sys/" + key.replace(".", "/")
+            _run("ip", "netns", "exec", netns, "sh", "-c", f"echo {int(value)} > {path}")
         host = Host(name, netns, address, veth)
         self.hosts[name] = host
         self._log("host", host=name, address=address)

@@ -28,6 +28,7 @@ import json
 from dataclasses import dataclass
 
 from deploy import certs as certs_mod
+from deploy import tcp_tuning
 from deploy.graph import RunOptions, build_graph
 from deploy.inventory import HostSpec, Inventory
 from head_planner.body import joint_arc_lengths
@@ -283,6 +284,7 @@ def render_host(inv: Inventory, name: str) -> Rendered:
     conf_args = ["--config", layout.config("zenoh.json5"), "--zenoh-mode", "client"]
     files, services = {}, []
     files["config/zenoh.json5"] = json.dumps(client_config(inv, host), indent=2) + "\n"
+    files[tcp_tuning.SYSCTL_FILE] = tcp_tuning.sysctl_conf()
     if "router" in host.roles:
         files["config/router.json5"] = json.dumps(router_config(inv), indent=2) + "\n"
         argv = [layout.snake, "deploy", "router", "--config", layout.config("router.json5")]

@@ -332,3 +332,25 @@ def test_hostctl_under_systemd_installs_units_and_drives_systemctl(tmp_path, mon
     assert log[4] == "restart snake-module@1.service" and status["services"] == {"snake-module@1.service": "active"}
     hostctl.rollback(h)
     assert "r1" in (tmp_path / "etc" / "snake-module@.service").read_text()
+
+
+def test_every_host_gets_the_tcp_settings_and_hostctl_applies_them(tmp_path):
+    """deploy/tcp_tuning.py's settings: rendered for every host, written to /proc/sys, kept for boot."""
+    from deploy.tcp_tuning import SYSCTL_FILE, SYSCTLS
+    out = render_all(parse(GOOD, "robot.toml", Path("/tmp")))
+    assert all(hostctl.parse_sysctl(r.files[SYSCTL_FILE]) == SYSCTLS for r in out.values())
+    root = tmp_path / "snake"
+    rel = root / "releases" / "r1"
+    (rel / "sysctl").mkdir(parents=True)
+    (rel / SYSCTL_FILE).write_text(out["m0"].files[SYSCTL_FILE])
+    hostctl.Host(str(root)).switch(str(root / "current"), "r1")
+    proc, boot = tmp_path / "proc", tmp_path / "sysctl.d"
+    boot.mkdir()
+    rto = proc / "net" / "ipv4" / "tcp_rto_min_us"
+    rto.parent.mkdir(parents=True)
+    rto.write_text("200000")  # the second setting's file is missing: refused, reported, not fatal
+    got = hostctl.apply_sysctls(hostctl.Host(str(root)), systemd=True, proc_sys=str(proc), sysctl_dir=str(boot))
+    assert rto.read_text() == SYSCTLS["net.ipv4.tcp_rto_min_us"]
+    assert got["applied"] == {"net.ipv4.tcp_rto_min_us": SYSCTLS["net.ipv4.tcp_rto_min_us"]}
+    assert list(got["refused"]) == ["net.ipv4.tcp_thin_linear_timeouts"]
+    assert (boot / Path(SYSCTL_FILE).name).read_text() == out["m0"].files[SYSCTL_FILE]

@@ -33,6 +33,7 @@ from pathlib import Path
 import pytest
 
 from deploy.netlab import Netlab, available
+from deploy.tcp_tuning import SYSCTLS
 
 usable, why = available()
 pytestmark = [pytest.mark.skipif(not usable, reason=why), pytest.mark.timeout(900)]
@@ -274,6 +275,10 @@ def test_deploy_to_ssh_hosts_join_over_tls_and_a_broken_push_rolls_back(lab):
                             "print(u.find_spec('pybullet'), u.find_spec('matplotlib'))"],
                            capture_output=True, text=True, timeout=60)
     assert probe.stdout.strip() == "None None", _out(probe)  # the light package: no physics, no plotting
+    for n in ROBOT_HOSTS:  # the release's TCP settings (deploy/tcp_tuning.py), in each host's own namespace
+        rto = subprocess.run(lab.net.exec_args(n, ["cat", "/proc/sys/net/ipv4/tcp_rto_min_us"]),
+                             capture_output=True, text=True, timeout=10)
+        assert rto.stdout.strip() == SYSCTLS["net.ipv4.tcp_rto_min_us"] != "200000", _out(rto)
     for n in ROBOT_HOSTS:
         key = lab.install_dir(n) / "tls" / f"{n}.key"
         assert key.exists() and oct(key.stat().st_mode & 0o777) == "0o640"

@@ -61,3 +61,19 @@ def test_hosts_talk_lose_packets_and_partition_and_leave_nothing():
         assert actions[-4:] == ["loss", "loss", "link_down", "link_up"]
         assert "snkt-" in namespaces()
     assert "snkt-" not in namespaces()
+
+
+def test_a_host_gets_its_own_tcp_settings_and_the_machine_keeps_its():
+    from deploy.tcp_tuning import SYSCTLS
+
+    def rto(argv):
+        return subprocess.run(argv + ["cat", "/proc/sys/net/ipv4/tcp_rto_min_us"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+
+    machine = rto([])
+    with Netlab("snks") as lab:
+        lab.add_host("tuned", SYSCTLS)
+        lab.add_host("plain")
+        assert rto(lab.exec_args("tuned", [])) == SYSCTLS["net.ipv4.tcp_rto_min_us"] != machine
+        assert rto(lab.exec_args("plain", [])) == "200000"
+    assert rto([]) == machine
