@@ -14,7 +14,8 @@ layer (no schema, no Decoder, no Inbox, no policy, no liveliness):
   ShapeState with 4 windows) per tick on a fixed-rate loop; records the
   feedback it receives.
 - module i: replies from its subscription callbacks: a command to each
-  encoder frame, and (active, even i) a feedback carrying ``shape_seq`` to
+  encoder frame (a pitch module, odd i, at most every ``PITCH_COMMAND_PERIOD``,
+  as ours), and (active, even i) a feedback carrying ``shape_seq`` to
   each shape state. This is the naive event-driven loop of ZENOH.md.
 
 Publishers are express, REAL_TIME, congestion DROP (as our control class).
@@ -36,6 +37,7 @@ import msgpack
 import zenoh
 
 from deploy.bench_probe import ENV, Recorder
+from modules.policy import PITCH_COMMAND_PERIOD
 
 WINDOWS = 4
 
@@ -134,7 +136,7 @@ def run_module(args, session, rec: Recorder, stop: Stop) -> None:
     s = (i + 0.5) / args.modules
     cmd_pub = publisher(session, f"{p}/module/{i}/command")
     fb_pub = publisher(session, f"{p}/module/{i}/feedback")
-    state = {"seq": 0, "fb_seq": 0, "shape": None, "motor": 0.0, "output": 0.0}
+    state = {"seq": 0, "fb_seq": 0, "shape": None, "motor": 0.0, "output": 0.0, "sent": -math.inf}
 
     def on_encoders(sample):
         m = msgpack.unpackb(sample.payload.to_bytes())
@@ -145,9 +147,13 @@ def run_module(args, session, rec: Recorder, stop: Stop) -> None:
             age = time.monotonic() - shape["stamp"]
             angle = shape["amplitude"][0] * math.sin(shape["omega_s"][0] * s - shape["temporal_phase"]
                                                      - shape["phase_rate"] * age)
+        now = time.monotonic()
+        if not active and now - state["sent"] < PITCH_COMMAND_PERIOD:
+            return  # a straight joint repeats its unchanged command at PITCH_COMMAND_PERIOD, as ours
+        state["sent"] = now
         state["seq"] += 1
         cmd_pub.put(msgpack.packb({"_msg": "MotorCommand", "_v": 1, "robot": args.robot, "index": i,
-                                   "stamp": time.monotonic(), "seq": state["seq"], "tick": m["tick"], "t": m["t"],
+                                   "stamp": now, "seq": state["seq"], "tick": m["tick"], "t": m["t"],
                                    "motor_angle": max(-1.5, min(1.5, angle)), "mode": "position"}))
 
     def on_shape(sample):

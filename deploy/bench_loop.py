@@ -14,8 +14,9 @@ Figures (all on ``time.monotonic()``, one clock for every process here):
   A broadcast misses its deadline when that fan-in is not complete within one
   control period (it never completes if some module never acted on state k).
 - encoder -> command: from the world's ``put`` of encoder frame k to the
-  arrival at the world of module i's command made from frame k (its
-  ``tick``), per command; late past one period or never: missed.
+  arrival at the world of active module i's command made from frame k (its
+  ``tick``), per command; late past one period or never: missed. (Pitch
+  modules repeat their unchanged command only every PITCH_COMMAND_PERIOD.)
 - skipped ticks: the fixed-rate loops' own count of ticks they could not
   start on time (FixedRate.missed, from each process's ``stopped`` event).
 - CPU share (of one core) and resident memory of every process, from /proc,
@@ -145,8 +146,11 @@ def fan_in(head: dict, responders: set[int], period: float, t0: float, t1: float
             "missed_share": round((incomplete + late) / n, 5) if n else None}
 
 
-def encoder_to_command(world: dict, modules: int, period: float, t0: float, t1: float) -> dict:
-    """World frame k (put, in [t0, t1]) -> arrival of module i's command made from frame k."""
+def encoder_to_command(world: dict, responders: set[int], period: float, t0: float, t1: float) -> dict:
+    """World frame k (put, in [t0, t1]) -> arrival of active module i's command made from frame k.
+
+    Pitch modules send an unchanged command only every modules.policy.PITCH_COMMAND_PERIOD.
+    """
     sent = {}
     for t, key, f, _dur in world["tx"]:
         if key.endswith("/world/encoders") and "tick" in f and t0 <= t <= t1:
@@ -158,7 +162,7 @@ def encoder_to_command(world: dict, modules: int, period: float, t0: float, t1: 
     lat, missing, late, tick_max = [], 0, 0, []
     for k, t in sent.items():
         worst = 0.0
-        for i in range(modules):
+        for i in sorted(responders):
             a = first.get((k, i))
             if a is None:
                 missing += 1
@@ -169,7 +173,7 @@ def encoder_to_command(world: dict, modules: int, period: float, t0: float, t1: 
             worst = max(worst, a - t)
         if math.isfinite(worst):
             tick_max.append(worst)
-    n = len(sent) * modules
+    n = len(sent) * len(responders)
     return {"ms": stats_ms(lat), "all_modules_ms": stats_ms(tick_max), "commands": n, "missing": missing,
             "late": late, "missed_share": round((missing + late) / n, 5) if n else None}
 
@@ -349,7 +353,7 @@ def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
         records[role] = json.loads(path.read_text())
     responders = set(range(0, spec.modules, 2))  # the active joints: the head subscribes to their feedback only
     out["fanin"] = fan_in(records["head"], responders, period, t0, t1)
-    out["encoder_to_command"] = encoder_to_command(records["world"], spec.modules, period, t0, t1)
+    out["encoder_to_command"] = encoder_to_command(records["world"], responders, period, t0, t1)
     steps = [s for s, t in zip(records["head"].get("step_s", []), records["head"].get("step_t", [])) if t0 <= t <= t1]
     puts = [d for t, key, _f, d in records["head"]["tx"] if key.endswith("/head/shape") and t0 <= t <= t1]
     out["head_step_us"] = _us(steps) if steps else None

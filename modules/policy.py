@@ -19,11 +19,16 @@ STOP_MODES = ("hold", "limp")
 STOPPED = frozenset({SAFE_STOP, STALE_ENCODERS})
 
 
+#: a broadcast this many control periods old is late (the `snake module` default of shape_late):
+#: at a fixed 7.5 ms a 100 Hz module called every broadcast late before the next one was due
+LATE_PERIODS = 1.5
+
+
 @dataclass(frozen=True)
 class Deadlines:
     """Input ages (s) past which a module changes what it does."""
 
-    shape_late: float = 0.0075  # older than this: dead reckoning (1.5 periods at 200 Hz)
+    shape_late: float = 0.0075  # older than this: dead reckoning (LATE_PERIODS at 200 Hz)
     shape_grace: float = 0.25  # dead reckoning this long, then safe stop
     encoder_timeout: float = 0.05  # encoders older than this: safe stop
 
@@ -64,3 +69,19 @@ def command_mode(status: str, stop_mode: str) -> str:
     if status not in HOLDING:
         return "position"
     return "limp" if stop_mode == "limp" and status in STOPPED else "hold"
+
+
+#: s between a pitch module's unchanged commands (realtime): well inside the world's 0.25 s
+#: stale-command limit, a tenth of the messages a straight joint would otherwise send
+PITCH_COMMAND_PERIOD = 0.1
+
+
+def pitch_command_due(command: tuple[str, float], last: tuple[str, float, float] | None, now: float,
+                      period: float = PITCH_COMMAND_PERIOD) -> bool:
+    """Does a pitch module send ``command`` (mode, angle) now? When it differs from the last
+    sent one ``last`` (mode, angle, sent at), or that is ``period`` s old.
+
+    A pitch joint of a planar gait holds one angle for minutes; the motor keeps its last
+    command, so repeating it every frame only loads the network and the world.
+    """
+    return last is None or command != last[:2] or now - last[2] >= period

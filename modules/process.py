@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, replace
 from deploy.args import add_run_arguments, positive
 from head_planner.cpg import NeighborPhase as CoreNeighbor
 from modules import core
-from modules.policy import STOP_MODES, Deadlines
+from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, pitch_command_due
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
 from transport import keys
 from transport.inbox import Delivery, Inbox
@@ -300,15 +300,18 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
     a new ShapeState -> update and send the feedback at once (the head's fan-in). With
     neither for 1.5 periods, update on the own clock and send both, so dead reckoning and
     the safe stop still follow the input ages. Feedback goes out at least once a period.
-    Outputs are never re-sent for inputs already acted on. A CPG oscillator integrates one
-    period per update, so CPG modules act on encoder frames and the timer only (the world's
-    frames come once per period).
+    Outputs are never re-sent for inputs already acted on. A pitch module (a straight joint)
+    sends its command, and its feedback with it, when the command changes and every
+    ``PITCH_COMMAND_PERIOD`` otherwise (modules.policy.pitch_command_due). A CPG oscillator
+    integrates one period per update, so CPG modules act on encoder frames and the timer
+    only (the world's frames come once per period).
     """
     spec = p.spec
     fallback = 1.5 * spec.dt
     start = last_act = last_wake = last_feedback = time.monotonic()
     neighbor_timeout = spec.deadlines.shape_grace
     used_shape, used_tick, timer_acts = None, None, 0
+    pitch_sent = None  # (mode, angle, when) of a pitch module's last command
     while not stop:
         d = p.inbox.get(min(0.1, max(0.0, last_act + fallback - time.monotonic())))
         now = time.monotonic()
@@ -346,11 +349,17 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
         p.state, out = core.update(spec, p.state, inputs)
         command = new_frame or timer
         if command:
-            p.rate.tick(now)  # the control rate: motor commands per second
+            p.rate.tick(now)  # the control rate: updates on fresh encoders (or the timer) per second
+        if command and not spec.is_active:  # a straight joint: on change, else at PITCH_COMMAND_PERIOD
+            command = pitch_command_due((out.mode, out.motor_angle), pitch_sent, now)
+            if command:
+                pitch_sent = (out.mode, out.motor_angle, now)
         # the world tick of the reading used: the world refuses a position command made from old encoders
         # feedback at least once a period even with the head silent: a standby head judges by it
         # whether it still reaches the robot (head_planner.process takeover_reason)
-        feedback = new_shape or timer or spec.is_cpg or not spec.is_active or now - last_feedback >= spec.dt
+        feedback = new_shape or timer or spec.is_cpg or now - last_feedback >= spec.dt
+        if not spec.is_active:
+            feedback = command  # no head waits for a straight joint's torque: monitoring, at its command rate
         p.publish(reading, inputs, out, reading.tick, now, command=command, feedback=feedback)
         used_shape, used_tick, last_act = shape_id, reading.tick, now
         if feedback:
@@ -366,8 +375,9 @@ def parser() -> argparse.ArgumentParser:
     g = ap.add_argument_group("faults")
     g.add_argument("--safe-stop", choices=STOP_MODES, default="hold",
                    help="safe stop: hold the angle latched when it began, or go limp (default hold)")
-    g.add_argument("--shape-late", type=positive, default=d.shape_late,
-                   help=f"head broadcast older than this (s): dead-reckon the wave (default {d.shape_late})")
+    g.add_argument("--shape-late", type=positive, default=None,
+                   help=f"head broadcast older than this (s): dead-reckon the wave "
+                        f"(default {LATE_PERIODS} control periods)")
     g.add_argument("--shape-grace", type=positive, default=d.shape_grace,
                    help=f"dead-reckon this long (s), then safe-stop (default {d.shape_grace})")
     g.add_argument("--encoder-timeout", type=positive, default=d.encoder_timeout,
@@ -380,7 +390,8 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
-        deadlines = Deadlines(args.shape_late, args.shape_grace, args.encoder_timeout)
+        shape_late = args.shape_late if args.shape_late is not None else LATE_PERIODS / args.rate
+        deadlines = Deadlines(shape_late, args.shape_grace, args.encoder_timeout)
         spec = core.make_spec(args.index, args.modules, args.controller, args.overrides, args.initial_phase,
                               args.rate, deadlines=deadlines, stop_mode=args.safe_stop)
         conf = config_from_args(args)

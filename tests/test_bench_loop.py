@@ -36,7 +36,7 @@ def _check_run(r: dict, kind: str, modules: int, rate: float) -> None:
     assert 0.0 <= fi["missed_share"] <= 1.0
     assert fi["ms"]["p50"] < 3 * period_ms  # fan-in completes within a few periods
     ec = r["encoder_to_command"]
-    assert ec["commands"] >= modules * 0.3 * r["seconds"] * rate
+    assert ec["commands"] >= len(range(0, modules, 2)) * 0.3 * r["seconds"] * rate  # the active modules
     assert 0 < ec["ms"]["p50"] <= ec["ms"]["p99"] <= ec["ms"]["max"] and 0.0 <= ec["missed_share"] <= 1.0
     assert 0 < r["cpu_share"]["module_mean"] < 1.0 and 0 < r["cpu_share"]["head"] < 1.0
     assert 10 < r["rss_mb"]["module_max"] < 500 and r["rss_mb"]["module_mean"] <= r["rss_mb"]["module_max"]

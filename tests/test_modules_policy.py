@@ -2,7 +2,7 @@
 import math
 
 from deploy.graph import RunOptions, build_graph, from_json, to_json
-from modules.policy import Deadlines, hold_angle, module_status
+from modules.policy import PITCH_COMMAND_PERIOD, Deadlines, hold_angle, module_status, pitch_command_due
 from modules.sea import SeaParams
 from sim_world.params import RobotParams
 
@@ -37,3 +37,13 @@ def test_the_graph_round_trips_and_names_one_node_per_module():
     modules = graph.by_role("module")
     assert [n.command[:4] for n in modules] == [("snake", "module", "--index", str(i)) for i in range(6)]
     assert "module/i-2/neighbor" in modules[2].inputs and "head/shape" not in modules[1].inputs
+
+
+def test_a_pitch_module_sends_a_changed_command_at_once_and_an_unchanged_one_at_its_period():
+    assert pitch_command_due(("position", 0.0), None, 4.0)  # the first
+    last = ("position", 0.0, 4.0)
+    assert not pitch_command_due(("position", 0.0), last, 4.0 + 0.5 * PITCH_COMMAND_PERIOD)
+    assert pitch_command_due(("position", 0.0), last, 4.0 + 1.01 * PITCH_COMMAND_PERIOD)
+    assert pitch_command_due(("hold", 0.0), last, 4.01)  # a safe stop goes out at once
+    assert pitch_command_due(("position", 0.02), last, 4.01)
+    assert PITCH_COMMAND_PERIOD < 0.25  # inside the world's stale-command limit (sim_world.process)
