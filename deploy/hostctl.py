@@ -288,8 +288,12 @@ def apply_sysctls(h: Host, systemd: bool, proc_sys: str = PROC_SYS, sysctl_dir: 
         with open(path) as f:
             settings = parse_sysctl(f.read())
         if systemd:
-            shutil.copyfile(path, os.path.join(sysctl_dir, name + ".tmp"))
-            os.replace(os.path.join(sysctl_dir, name + ".tmp"), os.path.join(sysctl_dir, name))
+            try:
+                shutil.copyfile(path, os.path.join(sysctl_dir, name + ".tmp"))
+                os.replace(os.path.join(sysctl_dir, name + ".tmp"), os.path.join(sysctl_dir, name))
+            except OSError as err:  # applied below all the same, only not kept for the next boot
+                refused[f"{sysctl_dir}/{name}"] = err.strerror or str(err)
+                print(f"snake-hostctl: warning: {name} not kept in {sysctl_dir}: {err}", file=sys.stderr)
         for key, value in settings.items():
             try:
                 fd = os.open(os.path.join(proc_sys, *key.split(".")), os.O_WRONLY | os.O_TRUNC)  # never creates one

@@ -354,3 +354,7 @@ def test_every_host_gets_the_tcp_settings_and_hostctl_applies_them(tmp_path):
     assert got["applied"] == {"net.ipv4.tcp_rto_min_us": SYSCTLS["net.ipv4.tcp_rto_min_us"]}
     assert list(got["refused"]) == ["net.ipv4.tcp_thin_linear_timeouts"]
     assert (boot / Path(SYSCTL_FILE).name).read_text() == out["m0"].files[SYSCTL_FILE]
+    # no sysctl.d to keep them in: still applied now, the gap reported
+    got = hostctl.apply_sysctls(hostctl.Host(str(root)), systemd=True, proc_sys=str(proc),
+                                sysctl_dir=str(tmp_path / "missing"))
+    assert "net.ipv4.tcp_rto_min_us" in got["applied"] and f"{tmp_path / 'missing'}/90-snake-tcp.conf" in got["refused"]
