@@ -308,6 +308,14 @@ def apply_sysctls(h: Host, systemd: bool, proc_sys: str = PROC_SYS, sysctl_dir: 
     return {"applied": applied, "refused": refused}
 
 
+def install_current(h: Host) -> dict:
+    """What the current release puts outside its directory: units (systemd) and kernel settings."""
+    systemd = h.manifest()["service_manager"] == "systemd"
+    if systemd:
+        install_units(h)
+    return apply_sysctls(h, systemd)
+
+
 def stop(h: Host, old_services: list[str] | None = None) -> None:
     try:
         m = h.manifest()
@@ -365,10 +373,7 @@ def activate(h: Host, release: str) -> dict:
     if old and old != release:
         h.switch(h.previous, old)
     h.switch(h.current, release)
-    systemd = h.manifest()["service_manager"] == "systemd"
-    if systemd:
-        install_units(h)
-    sysctl = apply_sysctls(h, systemd)
+    sysctl = install_current(h)
     start(h, old_services)
     return dict(status(h), sysctl=sysctl)
 
@@ -397,10 +402,7 @@ def rollback(h: Host) -> dict:
     h.switch(h.current, target)
     if cur:
         h.switch(h.previous, cur)  # a second rollback returns (a roll forward)
-    systemd = h.manifest()["service_manager"] == "systemd"
-    if systemd:
-        install_units(h)
-    sysctl = apply_sysctls(h, systemd)
+    sysctl = install_current(h)
     start(h, old_services)
     return dict(status(h), sysctl=sysctl)
 
