@@ -621,6 +621,9 @@ def analyse_fault(f: dict, out: dict, active: list, modules: dict) -> dict:
             res["detection_ms"] = _ms(min(e["t"] for e in late), start) if start and all(late) else None
             res["all_safe_stopped_ms"] = _ms(max(e["t"] for e in stop), start) if start and all(stop) else None
             res["stop_modes"] = sorted({e["mode"] for e in stop if e})
+            # how long each module had gone without a broadcast when it stopped: the grace, measured
+            # from the last broadcast it got (on a loaded machine that can precede the kill)
+            res["stop_shape_age_ms"] = [_ms(e.get("shape_age"), 0.0) if e else None for e in stop]
     elif kind == "world_kill":
         start = _action(rec, "sigkill", "world")
         stale = [_first(modules[i], "status", start or 0, status="stale_encoders") for i in range(sc["modules"])]

@@ -162,8 +162,11 @@ class ModuleProcess:
         if out.status != self.logged_status:
             self.log.info("status %s at t=%.3f s (tick %d)%s", out.status, t, tick,
                           f", motor {out.mode}" if out.mode != "position" else "")
+            # the shape age shows a safe stop came a grace after the last broadcast, however late that was
+            age = round(inputs.shape_age, 4) if math.isfinite(inputs.shape_age) else None
             log_event(self.log, "status", now, index=self.spec.index, status=out.status, mode=out.mode,
-                      previous=self.logged_status, shape_epoch=shape.epoch if shape is not None else 0)
+                      previous=self.logged_status, shape_epoch=shape.epoch if shape is not None else 0,
+                      shape_age=age)
             self.logged_status = out.status
 
     def _send_feedback(self, reading, out: core.Outputs, shape, tick: int, t: float, now: float) -> None:

@@ -4,7 +4,9 @@ At 200 Hz the 20 processes saturate this 2-core machine (README, "Benchmarks of 
 distributed loop"), so the run is at 100 Hz. A realtime run is not deterministic: in
 session 2, 7 of 10 runs of seeds 3 and 6 escaped (1.7-4.0 cycles/m in 5-14 s of sim time),
 two jammed (31-45 cycles/m at 30 s) and one, before the world kept wall time, ended as
-unstable. So the gait gets two runs, on two seeds, and one must escape.
+unstable. So the gait gets up to three runs (seeds 6, 3, then 6 again: a realtime run of one
+seed is not a replay of the last), and one must escape. Two runs were not enough once in CI
+(session 4: seed 6 unstable at 1.85 s, seed 3 jammed with the world 688 ticks behind).
 """
 from systemrun import launch
 
@@ -25,8 +27,9 @@ def realtime_run(tmp_path, seed: int) -> dict:
 
 
 def test_realtime_run_of_the_best_controller_escapes(tmp_path):
-    result = realtime_run(tmp_path, 6)
-    if not result["escaped"]:
-        result = realtime_run(tmp_path, 3)
+    for attempt, seed in enumerate((6, 3, 6)):
+        result = realtime_run(tmp_path / f"try{attempt}", seed)
+        if result["escaped"]:
+            break
     assert result["escaped"] and not result["unstable"], result["sim_time_s"]
     assert result["cycles_per_meter"] < 4 * 1.531  # within 4x the slip-free floor

@@ -1,6 +1,7 @@
 """Experiment (session 3): a dead module 8 in one process, from t = 1 s. Its torque leaves
 the shape force (NaN, as the distributed head does for a silent module) and its joint holds
-its last command or goes limp. `python tuning/experiments/dead_joint.py hold|limp FIRST_SEED N`.
+its last command, goes limp or is held straight.
+`python tuning/experiments/dead_joint.py hold|limp|straight FIRST_SEED N`.
 """
 import sys, time, statistics
 import numpy as np
@@ -8,18 +9,19 @@ from multiprocessing import Pool
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[2]))
 
 def one(args):
-    seed, mode = args
+    seed, mode, overrides = args
     from sim_world.trial import TrialConfig, initial_conditions, make_named_controller
     from sim_world.loop import run_loop
     from modules.sea import sea_external_torque
     from head_planner.body import active_joint_indices
-    cfg = TrialConfig(controller="amp-wave-phase", seed=seed, duration=40.0, control_dt=0.01)
+    cfg = TrialConfig(controller="amp-wave-phase", seed=seed, duration=40.0, control_dt=0.01,
+                      overrides=overrides)
     init = initial_conditions(cfg)
     ctrl = make_named_controller(cfg, init)
     robot = cfg.robot
     active = active_joint_indices(robot.n_modules)
     command, previous = np.zeros(robot.n_modules), np.zeros(robot.n_modules)
-    dead, held = 8, []
+    dead, held = int(__import__("os").environ.get("DEAD_JOINT", "8")), []
 
     def source(tick, enc):
         tau = sea_external_torque(enc.motor, enc.output, robot.k_spring)
@@ -30,7 +32,11 @@ def one(args):
         if enc.t >= 1.0:
             if not held:
                 held.append(float(previous[dead]))  # the last command before the death
-            command[dead] = held[0] if mode == "hold" else float(enc.output[dead])
+            if mode != "sensor":  # "sensor": only its torque is lost, its motor still follows the wave
+                if mode.startswith("damped"):  # a braked motor: creeps toward where the link is pushed
+                    command[dead] = previous[dead] + float(mode[6:]) * (enc.output[dead] - previous[dead])
+                else:
+                    command[dead] = {"hold": held[0], "straight": 0.0}.get(mode, float(enc.output[dead]))
         previous[:] = command
         return command
 
@@ -39,8 +45,9 @@ def one(args):
 
 if __name__ == "__main__":
     mode = sys.argv[1]; s0 = int(sys.argv[2]); n = int(sys.argv[3])
+    overrides = __import__("json").loads(sys.argv[4]) if len(sys.argv) > 4 else {}
     t = time.time()
     with Pool(2) as p:
-        res = p.map(one, [(s, mode) for s in range(s0, s0 + n)], chunksize=1)
-    print(mode, f"escaped {sum(r[2] for r in res)}/{n} median {statistics.median(r[1] for r in res):.1f} wall {time.time()-t:.0f}s")
+        res = p.map(one, [(s, mode, overrides) for s in range(s0, s0 + n)], chunksize=1)
+    print(mode, overrides, f"escaped {sum(r[2] for r in res)}/{n} median {statistics.median(r[1] for r in res):.1f} wall {time.time()-t:.0f}s")
     print("  ", " ".join(f"{s}:{'E' if e else ('U' if u else '-')}{c:.1f}" for s, c, e, u in res))
