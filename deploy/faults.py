@@ -708,7 +708,37 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     names = args.scenario or list(DEFAULT_SET)
     log_root = Path(args.log_dir or tempfile.mkdtemp(prefix="snake-faults-"))
-    rows, outcomes, baselines = [], [], {}
+    rows = []
+    for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+        signal.signal(sig, _interrupt)
+    try:
+        _run_all(args, names, log_root, rows)
+        interrupted = False
+    except KeyboardInterrupt as why:  # Ctrl-C or SIGTERM: the lab is removed, the rows so far kept
+        print(f"snake faults: interrupted ({why or 'SIGINT'}); {len(rows)} runs finished", file=sys.stderr)
+        interrupted = True
+    print(table(rows))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"rows": rows, "log_dir": str(log_root), "interrupted": interrupted},
+                                        indent=1, default=str))
+    if interrupted:
+        return 130
+    return 0 if all(not r.get("error") and not r["crashes"] and r.get("within_limits") is not False
+                    for r in rows) else 1
+
+
+def _interrupt(signum, _frame):
+    """SIGTERM/SIGHUP/SIGINT as Ctrl-C, once: the context managers then stop every process and remove
+    the namespaces (SIGTERM's default action left both behind); a second signal cannot cut that short."""
+    for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+        signal.signal(sig, signal.SIG_IGN)
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _run_all(args, names: list[str], log_root: Path, rows: list) -> None:
+    """Every scenario and seed of the command line, a row each appended to ``rows``."""
+    baselines = {}
     for name in names:
         base_sc = SCENARIOS[name]
         for seed in (args.seeds or [base_sc.seed]):
@@ -737,14 +767,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             row = analyse(out, ref)
             rows.append(row)
-            outcomes.append(out)
             print(table([row]).splitlines()[1], file=sys.stderr, flush=True)
-    print(table(rows))
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"rows": rows, "log_dir": str(log_root)}, indent=1, default=str))
-    return 0 if all(not r.get("error") and not r["crashes"] and r.get("within_limits") is not False
-                    for r in rows) else 1
 
 
 if __name__ == "__main__":

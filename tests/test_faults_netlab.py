@@ -77,3 +77,49 @@ def test_a_host_gets_its_own_tcp_settings_and_the_machine_keeps_its():
         assert rto(lab.exec_args("tuned", [])) == SYSCTLS["net.ipv4.tcp_rto_min_us"] != machine
         assert rto(lab.exec_args("plain", [])) == "200000"
     assert rto([]) == machine
+
+
+def test_snake_faults_stopped_by_sigterm_removes_its_hosts_and_processes(tmp_path):
+    """`kill <pid>` of a fault run: every process it started is stopped, every namespace removed,
+    and the rows finished so far are written (once, a killed run left 20 processes and 22 namespaces)."""
+    import json
+    import os
+    import signal
+
+    from systemrun import ROOT
+    out = tmp_path / "faults.json"
+    proc = subprocess.Popen([sys.executable, "-m", "snake_cli", "faults", "--scenario", "baseline", "--json", str(out),
+                             "--log-dir", str(tmp_path / "logs")], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    prefix = f"sf{proc.pid % 100000}-"
+    pids, deadline = set(), time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:  # until the world runs in its host
+            names = [n.split()[0] for n in subprocess.run(["ip", "netns", "list"], capture_output=True,
+                                                           text=True).stdout.splitlines() if n.startswith(prefix)]
+            pids = {int(p) for n in names for p in subprocess.run(["ip", "netns", "pids", n], capture_output=True,
+                                                                  text=True).stdout.split()}
+            if (tmp_path / "logs").exists() and any((tmp_path / "logs").glob("*/world.log")) and len(pids) >= 8:
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None and len(pids) >= 8, f"the run did not start: {pids}"
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err[-2000:]
+    assert "interrupted (SIGTERM)" in err
+    left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert prefix not in left, left
+    assert [p for p in pids if _running(p)] == []
+    assert json.loads(out.read_text())["interrupted"] is True
+
+
+def _running(pid: int) -> bool:
+    """Alive and not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False

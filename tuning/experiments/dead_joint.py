@@ -32,11 +32,19 @@ def one(args):
         if enc.t >= 1.0:
             if not held:
                 held.append(float(previous[dead]))  # the last command before the death
-            if mode != "sensor":  # "sensor": only its torque is lost, its motor still follows the wave
-                if mode.startswith("damped"):  # a braked motor: creeps toward where the link is pushed
-                    command[dead] = previous[dead] + float(mode[6:]) * (enc.output[dead] - previous[dead])
+            wanted = float(command[dead])
+            base, _, extra = mode.partition("+")
+            if base != "sensor":  # "sensor": only its torque is lost, its motor still follows the wave
+                if base.startswith("damped"):  # a braked motor: creeps toward where the link is pushed
+                    command[dead] = previous[dead] + float(base[6:]) * (enc.output[dead] - previous[dead])
                 else:
-                    command[dead] = {"hold": held[0], "straight": 0.0}.get(mode, float(enc.output[dead]))
+                    command[dead] = {"hold": held[0], "straight": 0.0}.get(base, float(enc.output[dead]))
+            if extra.startswith("share"):  # its neighbours make up the bend it does not make
+                assumed = float(command[dead]) if base in ("hold", "straight") else 0.0
+                reach = int(extra[5:] or 1)  # yaw neighbours on each side
+                near = [j for k in range(1, reach + 1) for j in (dead - 2 * k, dead + 2 * k) if 0 <= j < robot.n_modules]
+                for j in near:
+                    command[j] = np.clip(command[j] + (wanted - assumed) / len(near), -1.5, 1.5)
         previous[:] = command
         return command
 
