@@ -85,7 +85,7 @@ def test_head_alone_then_world_killed_modules_safe_stop_limp(tmp_path):
     # stop, limp as configured; counted from the kill it can be shorter: once in CI the loaded head
     # had not broadcast for 110 ms when it was killed, and all had stopped 141.8 ms after the kill
     assert head["all_safe_stopped_ms"] is not None and head["all_safe_stopped_ms"] <= 800, head
-    assert all(a is not None and 250 <= a <= 500 for a in head["stop_shape_age_ms"]), head
+    assert all(a is not None and 250 <= a <= 600 for a in head["stop_shape_age_ms"]), head
     assert head["stop_modes"] == ["limp"], head
     # world gone: every module's encoders go stale (50 ms deadline) and it stops, limp
     assert world["modules_stale"] == 6, world

@@ -1,7 +1,10 @@
-"""Experiment (session 3): a dead module 8 in one process, from t = 1 s. Its torque leaves
-the shape force (NaN, as the distributed head does for a silent module) and its joint holds
-its last command, goes limp or is held straight.
-`python tuning/experiments/dead_joint.py hold|limp|straight FIRST_SEED N`.
+"""Experiment (sessions 3, 5): a dead module (8, or $DEAD_JOINT) in one process, from t = 1 s.
+Its torque leaves the shape force (NaN, as the distributed head does for a silent module) and
+its joint then: holds its last command (hold), goes limp (limp), is held straight (straight),
+creeps toward where it is pushed (dampedF, F the share per tick), or still follows the wave
+(sensor: only its torque lost). "+share[K]" adds its missing bend to its K yaw neighbours
+on each side (README, "Where a dead joint hurts").
+`python tuning/experiments/dead_joint.py MODE[+shareK] FIRST_SEED N ['{"controller": "overrides"}']`
 """
 import sys, time, statistics
 import numpy as np
