@@ -1,4 +1,7 @@
 """The test-host lab: namespaces, a private switch, and the network faults it injects."""
+import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -6,6 +9,7 @@ import time
 import pytest
 
 from deploy.netlab import Netlab, available
+from systemrun import ROOT
 
 usable, why = available()
 pytestmark = pytest.mark.skipif(not usable, reason=why)
@@ -82,11 +86,6 @@ def test_a_host_gets_its_own_tcp_settings_and_the_machine_keeps_its():
 def test_snake_faults_stopped_by_sigterm_removes_its_hosts_and_processes(tmp_path):
     """`kill <pid>` of a fault run: every process it started is stopped, every namespace removed,
     and the rows finished so far are written (once, a killed run left 20 processes and 22 namespaces)."""
-    import json
-    import os
-    import signal
-
-    from systemrun import ROOT
     out = tmp_path / "faults.json"
     proc = subprocess.Popen([sys.executable, "-m", "snake_cli", "faults", "--scenario", "baseline", "--json", str(out),
                              "--log-dir", str(tmp_path / "logs")], cwd=ROOT, stdout=subprocess.DEVNULL,
