@@ -687,6 +687,9 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
+_STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)  # each stops `snake faults` cleanly
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="snake faults", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -709,7 +712,7 @@ def main(argv: list[str] | None = None) -> int:
     names = args.scenario or list(DEFAULT_SET)
     log_root = Path(args.log_dir or tempfile.mkdtemp(prefix="snake-faults-"))
     rows = []
-    for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+    for sig in _STOP_SIGNALS:
         signal.signal(sig, _interrupt)
     try:
         _run_all(args, names, log_root, rows)
@@ -731,7 +734,7 @@ def main(argv: list[str] | None = None) -> int:
 def _interrupt(signum, _frame):
     """SIGTERM/SIGHUP/SIGINT as Ctrl-C, once: the context managers then stop every process and remove
     the namespaces (SIGTERM's default action left both behind); a second signal cannot cut that short."""
-    for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+    for sig in _STOP_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)
     raise KeyboardInterrupt(signal.Signals(signum).name)
 

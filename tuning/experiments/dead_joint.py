@@ -6,7 +6,7 @@ creeps toward where it is pushed (dampedF, F the share per tick), or still follo
 on each side (README, "Where a dead joint hurts").
 `python tuning/experiments/dead_joint.py MODE[+shareK] FIRST_SEED N ['{"controller": "overrides"}']`
 """
-import sys, time, statistics
+import json, os, sys, time, statistics
 import numpy as np
 from multiprocessing import Pool
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[2]))
@@ -24,7 +24,7 @@ def one(args):
     robot = cfg.robot
     active = active_joint_indices(robot.n_modules)
     command, previous = np.zeros(robot.n_modules), np.zeros(robot.n_modules)
-    dead, held = int(__import__("os").environ.get("DEAD_JOINT", "8")), []
+    dead, held = int(os.environ.get("DEAD_JOINT", "8")), []
 
     def source(tick, enc):
         tau = sea_external_torque(enc.motor, enc.output, robot.k_spring)
@@ -56,7 +56,7 @@ def one(args):
 
 if __name__ == "__main__":
     mode = sys.argv[1]; s0 = int(sys.argv[2]); n = int(sys.argv[3])
-    overrides = __import__("json").loads(sys.argv[4]) if len(sys.argv) > 4 else {}
+    overrides = json.loads(sys.argv[4]) if len(sys.argv) > 4 else {}
     t = time.time()
     with Pool(2) as p:
         res = p.map(one, [(s, mode, overrides) for s in range(s0, s0 + n)], chunksize=1)
