@@ -30,12 +30,35 @@ N_MODULES, DURATION, SEED = 6, 1.0, 1
 ROBOT = "recrun"
 
 
+#: The replay and plot tests compare the ticks before the first copy the recorder lost.
+COMPARED_TICKS = 20
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("recorded")
-    result = launch(tmp, "--modules", str(N_MODULES), "--duration", str(DURATION), "--seed", str(SEED),
-                    "--robot", ROBOT, "--record", str(tmp / "run.mcap"))
+    """The recorded run; run again (3 runs at most) if the recorder lost a copy of the first ticks.
+
+    Publishers drop copies rather than block (congestion DROP), so under heavy load the
+    recorder can miss one; CI once lost a command of tick 7, leaving nothing to compare.
+    """
+    for _ in range(3):
+        tmp = tmp_path_factory.mktemp("recorded")
+        result = launch(tmp, "--modules", str(N_MODULES), "--duration", str(DURATION), "--seed", str(SEED),
+                        "--robot", ROBOT, "--record", str(tmp / "run.mcap"))
+        if first_lost_tick(tmp / "run.mcap") >= COMPARED_TICKS:
+            break
     return tmp, result
+
+
+def first_lost_tick(path) -> int:
+    """The first tick whose feedback or command of some module is not in the recording."""
+    from deploy.mcap_io import iter_recording
+
+    got = {(r.schema, r.value["tick"], r.value["index"]) for r in iter_recording(path)
+           if r.schema in ("ModuleFeedback", "MotorCommand")}
+    ticks = round(DURATION * 200)
+    return next((k for k in range(ticks) if any((s, k, m) not in got for s in ("ModuleFeedback", "MotorCommand")
+                                                for m in range(N_MODULES))), ticks)
 
 
 def shape_by_tick(path) -> dict:
@@ -196,7 +219,7 @@ def test_replay_into_the_head_alone_reproduces_its_broadcasts(run, tmp_path):
     incomplete = [k for k in range(len(original) - 1) if any((k, m) not in feedback_ticks(tmp / "run.mcap")
                                                              for m in range(0, N_MODULES, 2))]
     upto = incomplete[0] + 1 if incomplete else len(original)
-    if upto < 20:
+    if upto < COMPARED_TICKS:
         pytest.skip(f"the recording lacks feedback of tick {upto - 1}: nothing to compare")
     differ = [k for k in range(upto) if original[k] != replayed[k]]
     assert not differ, f"ticks {differ[:5]} differ, e.g. {original[differ[0]]} vs {replayed[differ[0]]}"
@@ -218,7 +241,8 @@ def test_plot_of_the_recording_re_runs_the_same_path(run, tmp_path):
     missing = [k for k in range(ticks) if any((k, m) not in commands for m in range(N_MODULES))]
     # the path is sampled every 10 ticks; sample j is after tick 10 j - 1
     upto = len(result["trajectory"]["x"]) if not missing else missing[0] // 10 + 1
-    assert upto >= 2, "the recording lacks the first commands"
+    if upto < 2:
+        pytest.skip(f"three recordings lost a command of tick {missing[0]}: nothing to compare")
     np.testing.assert_array_equal(data.world["path"][:upto, 0], result["trajectory"]["x"][:upto])
     np.testing.assert_array_equal(data.world["path"][:upto, 1], result["trajectory"]["y"][:upto])
     if not missing:
