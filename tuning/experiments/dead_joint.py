@@ -1,10 +1,12 @@
-"""Experiment (sessions 3, 5): a dead module (8, or $DEAD_JOINT) in one process, from t = 1 s.
+"""Experiment (sessions 3, 5, 6): a dead module (8, or $DEAD_JOINT) in one process, from t = 1 s.
 Its torque leaves the shape force (NaN, as the distributed head does for a silent module) and
 its joint then: holds its last command (hold), goes limp (limp), is held straight (straight),
 creeps toward where it is pushed (dampedF, F the share per tick), or still follows the wave
 (sensor: only its torque lost). "+share[K]" adds its missing bend to its K yaw neighbours
-on each side (README, "Where a dead joint hurts").
-`python tuning/experiments/dead_joint.py MODE[+shareK] FIRST_SEED N ['{"controller": "overrides"}']`
+on each side; "+virtualG" feeds the head, in place of NaN, G x the torque an obstacle holding
+the joint where it is stuck would make (README, "Where a dead joint hurts"). $CONTROLLER
+picks the controller (default amp-wave-phase).
+`python tuning/experiments/dead_joint.py MODE[+shareK][+virtualG] FIRST_SEED N ['{"overrides"}']`
 """
 import json, os, sys, time, statistics
 import numpy as np
@@ -17,7 +19,7 @@ def one(args):
     from sim_world.loop import run_loop
     from modules.sea import sea_external_torque
     from head_planner.body import active_joint_indices
-    cfg = TrialConfig(controller="amp-wave-phase", seed=seed, duration=40.0, control_dt=0.01,
+    cfg = TrialConfig(controller=os.environ.get("CONTROLLER", "amp-wave-phase"), seed=seed, duration=40.0, control_dt=0.01,
                       overrides=overrides)
     init = initial_conditions(cfg)
     ctrl = make_named_controller(cfg, init)
@@ -25,26 +27,32 @@ def one(args):
     active = active_joint_indices(robot.n_modules)
     command, previous = np.zeros(robot.n_modules), np.zeros(robot.n_modules)
     dead, held = int(os.environ.get("DEAD_JOINT", "8")), []
+    wanted_prev = [0.0]  # the controller's angle for the dead joint at the last tick
+    base, *extras = mode.split("+")
+    share = next((x for x in extras if x.startswith("share")), "")
+    virtual = next((float(x[7:]) for x in extras if x.startswith("virtual")), None)
 
     def source(tick, enc):
         tau = sea_external_torque(enc.motor, enc.output, robot.k_spring)
         tau_a = tau[active].copy()
-        if enc.t >= 1.0:
-            tau_a[list(active).index(dead)] = np.nan
+        if enc.t >= 1.0:  # "+virtualG": G x the torque of an obstacle holding the joint where it is stuck
+            stuck = {"hold": held[0] if held else 0.0, "straight": 0.0}.get(base, float(enc.output[dead]))
+            tau_a[list(active).index(dead)] = (np.nan if virtual is None else
+                                               virtual * sea_external_torque(wanted_prev[0], stuck, robot.k_spring))
         command[active] = np.asarray(ctrl.step(enc.output[active], tau_a, enc.t, cfg.control_dt), dtype=float)
         if enc.t >= 1.0:
             if not held:
                 held.append(float(previous[dead]))  # the last command before the death
             wanted = float(command[dead])
-            base, _, extra = mode.partition("+")
+            wanted_prev[0] = wanted
             if base != "sensor":  # "sensor": only its torque is lost, its motor still follows the wave
                 if base.startswith("damped"):  # a braked motor: creeps toward where the link is pushed
                     command[dead] = previous[dead] + float(base[6:]) * (enc.output[dead] - previous[dead])
                 else:
                     command[dead] = {"hold": held[0], "straight": 0.0}.get(base, float(enc.output[dead]))
-            if extra.startswith("share"):  # its neighbours make up the bend it does not make
+            if share:  # its neighbours make up the bend it does not make
                 assumed = float(command[dead]) if base in ("hold", "straight") else 0.0
-                reach = int(extra[5:] or 1)  # yaw neighbours on each side
+                reach = int(share[5:] or 1)  # yaw neighbours on each side
                 near = [j for k in range(1, reach + 1) for j in (dead - 2 * k, dead + 2 * k) if 0 <= j < robot.n_modules]
                 for j in near:
                     command[j] = np.clip(command[j] + (wanted - assumed) / len(near), -1.5, 1.5)
