@@ -22,6 +22,8 @@ def test_defaults_are_peer_loopback_hub_no_multicast_short_lease():
     assert s["scouting/gossip/enabled"] is True
     assert s["transport/link/tx/lease"] == 1000
     assert s["transport/link/tx/keep_alive"] == 4
+    assert s[config.REAL_TIME_QUEUE_KEY] == 16  # Zenoh's 2 dropped control messages of starved senders
+    assert s[config.BATCH_SIZE_KEY] == 8192
 
 
 def test_every_endpoint_is_explicit_loopback_by_default():
@@ -66,9 +68,10 @@ def test_file_then_flags(tmp_path):
       // comments and trailing commas: JSON5
       mode: 'peer',
       listen: { endpoints: ['tcp/127.0.0.1:7300'], },
-      transport: { link: { tx: { lease: 3000 } } },
+      transport: { link: { tx: { lease: 3000, queue: { size: { real_time: 4 } } } } },
     }""")
     s = conf_for(["--config", str(f)])
+    assert s[config.REAL_TIME_QUEUE_KEY] == 4  # the file's explicit queue wins
     assert s["listen/endpoints"] == ["tcp/127.0.0.1:7300"]
     assert s["connect/endpoints"] == [config.DEFAULT_HUB]
     assert s["transport/link/tx/lease"] == 3000  # the file's explicit lease wins

@@ -15,7 +15,10 @@ each its own ``--hub`` port (see :func:`free_tcp_endpoint`).
 Multicast scouting is off unless ``--multicast-scouting`` is given (or a
 config file sets it explicitly). The link lease is lowered from Zenoh's 10 s
 to 1 s (keep-alive every lease/4) so a frozen or cut-off peer is dropped
-within about a second; processes still check the age of every input.
+within about a second; processes still check the age of every input. Each
+link may queue 16 control (REAL_TIME) batches instead of 2, so a tx thread
+starved for a few ms delays control messages instead of dropping them; batches
+are 8 kB instead of 64 kB (peers use the smaller of their two sizes).
 
 Precedence: flags > ``--config`` file > these defaults > Zenoh's defaults. A
 key the file leaves at Zenoh's default counts as not set.
@@ -40,6 +43,16 @@ DEFAULT_LEASE_MS = 1000
 DEFAULT_KEEP_ALIVE = 4  # Zenoh's own default: keep-alives at lease / 4
 #: Reconnect quickly when a process starts before the hub (Zenoh: 1 s .. 4 s).
 DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+#: Batches each link may queue for REAL_TIME (control) messages; Zenoh's default is 2. Two
+#: control messages a tick on one link (feedback and command to the recorder) then filled it
+#: whenever the tx thread was starved for a moment, and the next was dropped after 1 ms: 0.4-0.7 %
+#: of them with 12 publishers at 200 Hz on a loaded 2-core machine, none with 16 (README, fix 10).
+DEFAULT_REAL_TIME_QUEUE = 16
+#: Bytes per batch (Zenoh: 65535). Our largest message is about 2.3 kB (72 modules' encoders;
+#: larger ones are fragmented), and 8 kB batches keep the deeper queue's memory small.
+DEFAULT_BATCH_SIZE = 8192
+REAL_TIME_QUEUE_KEY = "transport/link/tx/queue/size/real_time"
+BATCH_SIZE_KEY = "transport/link/tx/batch_size"
 MODES = ("peer", "client", "router")
 MULTICAST_KEY = "scouting/multicast/enabled"
 _ZENOH_DEFAULT_LEASE_MS = 10000
@@ -204,6 +217,11 @@ def build_config(s: SessionSettings) -> zenoh.Config:
     if _get(conf, "scouting/gossip/enabled") is None:
         _set(conf, "scouting/gossip/enabled", True, path)
 
+    zenoh_default = zenoh.Config()
+    for key, ours in ((REAL_TIME_QUEUE_KEY, DEFAULT_REAL_TIME_QUEUE), (BATCH_SIZE_KEY, DEFAULT_BATCH_SIZE)):
+        if _get(conf, key) == _get(zenoh_default, key):
+            _set(conf, key, ours, path)
+
     lease = _get(conf, "transport/link/tx/lease")
     if s.lease_ms is not None:
         _set(conf, "transport/link/tx/lease", s.lease_ms, path)
@@ -216,7 +234,8 @@ def summary(conf: zenoh.Config) -> dict:
     """The settings that matter, for a process's start-up log line."""
     return {k: _get(conf, k) for k in (
         "mode", "listen/endpoints", "connect/endpoints", MULTICAST_KEY,
-        "scouting/gossip/enabled", "transport/link/tx/lease", "transport/link/tx/keep_alive")}
+        "scouting/gossip/enabled", "transport/link/tx/lease", "transport/link/tx/keep_alive",
+        REAL_TIME_QUEUE_KEY, BATCH_SIZE_KEY)}
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
