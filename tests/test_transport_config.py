@@ -1,6 +1,7 @@
 """Session factory: safe defaults, flags over file, clear errors for bad config files."""
 import argparse
 import json
+import time
 
 import pytest
 
@@ -128,3 +129,30 @@ def test_free_tcp_endpoint():
     ep = config.free_tcp_endpoint()
     assert ep.startswith("tcp/127.0.0.1:") and int(ep.rsplit(":", 1)[1]) > 0
     assert json.loads(json.dumps(ep)) == ep
+
+
+def test_our_small_batches_carry_big_messages_both_ways_with_zenoh_defaults():
+    """8 kB batches (ours) against 64 kB (Zenoh's): peers agree on one size; bigger messages fragment."""
+    import zenoh
+
+    hub = config.free_tcp_endpoint()
+    ours = config.build_config(config.SessionSettings(hub=hub, serve_hub=True))
+    theirs = zenoh.Config()
+    for key, value in ((config.MULTICAST_KEY, False), ("listen/endpoints", []), ("connect/endpoints", [hub])):
+        theirs.insert_json5(key, json.dumps(value))
+    sizes = [100, 8100, 20_000, 200_000]
+    with zenoh.open(ours) as a, zenoh.open(theirs) as b:
+        for sender, receiver in ((a, b), (b, a)):
+            got = []
+            sub = receiver.declare_subscriber("batchtest/x", lambda s: got.append(len(s.payload.to_bytes())))
+            pub = sender.declare_publisher("batchtest/x", express=True, priority=zenoh.Priority.REAL_TIME)
+            deadline = time.monotonic() + 5.0
+            while not pub.matching_status.matching and time.monotonic() < deadline:
+                time.sleep(0.02)
+            for n in sizes:
+                pub.put(b"x" * n)
+            while len(got) < len(sizes) and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert got == sizes
+            sub.undeclare()
+            pub.undeclare()

@@ -35,21 +35,21 @@ def one(args):
     def source(tick, enc):
         tau = sea_external_torque(enc.motor, enc.output, robot.k_spring)
         tau_a = tau[active].copy()
-        if enc.t >= 1.0:  # "+virtualG": G x the torque of an obstacle holding the joint where it is stuck
-            stuck = {"hold": held[0] if held else 0.0, "straight": 0.0}.get(base, float(enc.output[dead]))
-            tau_a[list(active).index(dead)] = (np.nan if virtual is None else
-                                               virtual * sea_external_torque(wanted_prev[0], stuck, robot.k_spring))
-        command[active] = np.asarray(ctrl.step(enc.output[active], tau_a, enc.t, cfg.control_dt), dtype=float)
         if enc.t >= 1.0:
             if not held:
                 held.append(float(previous[dead]))  # the last command before the death
-            wanted = float(command[dead])
-            wanted_prev[0] = wanted
+            stuck = {"hold": held[0], "straight": 0.0}.get(base, float(enc.output[dead]))
+            # "+virtualG": G x the torque of an obstacle holding the joint where it is stuck
+            tau_a[list(active).index(dead)] = (np.nan if virtual is None else
+                                               virtual * sea_external_torque(wanted_prev[0], stuck, robot.k_spring))
+        command[active] = np.asarray(ctrl.step(enc.output[active], tau_a, enc.t, cfg.control_dt), dtype=float)
+        wanted = wanted_prev[0] = float(command[dead])
+        if enc.t >= 1.0:
             if base != "sensor":  # "sensor": only its torque is lost, its motor still follows the wave
                 if base.startswith("damped"):  # a braked motor: creeps toward where the link is pushed
                     command[dead] = previous[dead] + float(base[6:]) * (enc.output[dead] - previous[dead])
                 else:
-                    command[dead] = {"hold": held[0], "straight": 0.0}.get(base, float(enc.output[dead]))
+                    command[dead] = stuck
             if share:  # its neighbours make up the bend it does not make
                 assumed = float(command[dead]) if base in ("hold", "straight") else 0.0
                 reach = int(share[5:] or 1)  # yaw neighbours on each side
