@@ -231,7 +231,9 @@ def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
     give_up = math.inf  # when the tick waiting for inputs goes on without them
     while not stop:
         now = time.monotonic()
-        d = p.inbox.get(min(0.1, max(0.0, min(last_sent + args.resend, give_up) - now)))
+        # before tick 0 there is nothing to re-send: wake for inputs only (it used to spin here)
+        wake = give_up if done is None else min(last_sent + args.resend, give_up)
+        d = p.inbox.get(min(0.1, max(0.0, wake - now)))
         now = time.monotonic()
         if d is not None:
             p.dispatch(d, now)

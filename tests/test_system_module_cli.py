@@ -1,6 +1,9 @@
 """`snake module` refuses what it cannot be, with a clear message and exit 2; it imports no numpy, physics or plots."""
+import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -38,3 +41,28 @@ def test_the_module_process_imports_no_numpy_pybullet_or_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_a_lockstep_module_waiting_for_its_first_frame_sleeps():
+    """Before tick 0 there is nothing to re-send; it once spun there, starving a 36-module world's set-up."""
+    from transport.config import free_tcp_endpoint
+
+    proc = start("module", "--index", "0", "--modules", "6", "--mode", "lockstep", "--robot", "idlecheck",
+                 "--serve-hub", "--hub", free_tcp_endpoint())
+    try:
+        time.sleep(3.0)  # imports and session done; waiting for encoders that never come
+        assert proc.poll() is None, proc.stderr.read()
+        before = _cpu_seconds(proc.pid)
+        time.sleep(3.0)
+        used = _cpu_seconds(proc.pid) - before
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        code, _out, err = finish(proc, 20)
+    assert used < 0.3, f"{used:.2f} s of CPU in 3 s of waiting"
+    assert code == 0, err[-2000:]
