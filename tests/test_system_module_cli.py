@@ -1,5 +1,6 @@
 """`snake module` refuses what it cannot be, with a clear message and exit 2; it imports no numpy, physics or plots."""
 import os
+import selectors
 import signal
 import subprocess
 import sys
@@ -49,6 +50,19 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _wait_for_stderr(proc, text: str, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stderr, selectors.EVENT_READ)
+        while sel.select(max(0.0, deadline - time.monotonic())):
+            line = proc.stderr.readline()
+            if text in line:
+                return
+            if not line:
+                break
+    raise AssertionError(f"no {text!r} line from pid {proc.pid} (exit {proc.poll()})")
+
+
 def test_a_lockstep_module_waiting_for_its_first_frame_sleeps():
     """Before tick 0 there is nothing to re-send; it once spun there, starving a 36-module world's set-up."""
     from transport.config import free_tcp_endpoint
@@ -56,8 +70,8 @@ def test_a_lockstep_module_waiting_for_its_first_frame_sleeps():
     proc = start("module", "--index", "0", "--modules", "6", "--mode", "lockstep", "--robot", "idlecheck",
                  "--serve-hub", "--hub", free_tcp_endpoint())
     try:
-        time.sleep(3.0)  # imports and session done; waiting for encoders that never come
-        assert proc.poll() is None, proc.stderr.read()
+        _wait_for_stderr(proc, " up: ", 60.0)  # imports and session done
+        time.sleep(1.0)  # now waiting for encoders that never come
         before = _cpu_seconds(proc.pid)
         time.sleep(3.0)
         used = _cpu_seconds(proc.pid) - before
