@@ -29,7 +29,6 @@ import argparse
 import json
 import os
 import re
-import socket
 from dataclasses import dataclass
 
 import zenoh
@@ -244,6 +243,8 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     The port is released before returning, so another process could take it;
     on loopback, in a test or a launcher, that race is harmless in practice.
     """
+    import socket  # here, not at the top: a module process never needs it (0.8 MB)
+
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as sock:
         sock.bind((host, 0))
