@@ -1,6 +1,4 @@
 """`snake module` refuses what it cannot be, with a clear message and exit 2; it imports no numpy, physics or plots."""
-import os
-import selectors
 import signal
 import subprocess
 import sys
@@ -44,37 +42,22 @@ def test_the_module_process_imports_no_numpy_pybullet_or_matplotlib():
     assert out.stdout.strip() == "[]"
 
 
-def _cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _wait_for_stderr(proc, text: str, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    with selectors.DefaultSelector() as sel:
-        sel.register(proc.stderr, selectors.EVENT_READ)
-        while sel.select(max(0.0, deadline - time.monotonic())):
-            line = proc.stderr.readline()
-            if text in line:
-                return
-            if not line:
-                break
-    raise AssertionError(f"no {text!r} line from pid {proc.pid} (exit {proc.poll()})")
-
-
 def test_a_lockstep_module_waiting_for_its_first_frame_sleeps():
     """Before tick 0 there is nothing to re-send; it once spun there, starving a 36-module world's set-up."""
+    from deploy.bench_loop import proc_cpu_s
     from transport.config import free_tcp_endpoint
+    from transport.testing import read_line
 
     proc = start("module", "--index", "0", "--modules", "6", "--mode", "lockstep", "--robot", "idlecheck",
                  "--serve-hub", "--hub", free_tcp_endpoint())
     try:
-        _wait_for_stderr(proc, " up: ", 60.0)  # imports and session done
+        deadline = time.monotonic() + 60.0
+        while " up: " not in read_line(proc, max(0.0, deadline - time.monotonic()), proc.stderr):
+            pass  # until its up line: imports and session done
         time.sleep(1.0)  # now waiting for encoders that never come
-        before = _cpu_seconds(proc.pid)
+        before = proc_cpu_s(proc.pid)
         time.sleep(3.0)
-        used = _cpu_seconds(proc.pid) - before
+        used = proc_cpu_s(proc.pid) - before
     finally:
         proc.send_signal(signal.SIGTERM)
         code, _out, err = finish(proc, 20)

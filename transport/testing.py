@@ -54,15 +54,16 @@ def kill_group(proc: subprocess.Popen, sig: int = signal.SIGKILL, timeout: float
         return proc.wait(timeout)
 
 
-def read_line(proc: subprocess.Popen, timeout: float) -> str:
-    """The child's next stdout line within ``timeout`` s (raises TimeoutError, or EOFError if it died)."""
+def read_line(proc: subprocess.Popen, timeout: float, stream=None) -> str:
+    """The child's next stdout (or ``stream``) line within ``timeout`` s (raises TimeoutError, or EOFError if it died)."""
     import selectors
 
+    stream = proc.stdout if stream is None else stream
     with selectors.DefaultSelector() as sel:
-        sel.register(proc.stdout, selectors.EVENT_READ)
+        sel.register(stream, selectors.EVENT_READ)
         if not sel.select(timeout):
             raise TimeoutError(f"no line from pid {proc.pid} within {timeout} s")
-    line = proc.stdout.readline()
+    line = stream.readline()
     if not line:
-        raise EOFError(f"pid {proc.pid} closed stdout (exit {proc.poll()})")
+        raise EOFError(f"pid {proc.pid} closed its output (exit {proc.poll()})")
     return line.rstrip("\n")
