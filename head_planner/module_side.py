@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from functools import cached_property
 
 from head_planner.cpg import CentralFeedback, NeighborPhase, Oscillator, oscillator_step
@@ -55,6 +55,22 @@ class PlainShapeState:
 
 _FIELDS = tuple(f.name for f in fields(PlainShapeState))
 _SEQUENCES = frozenset(("edges",) + WINDOW_COLUMNS)
+_FLOAT_ONLY = frozenset({float})
+_CACHED = ("edge_phases",)  # PlainShapeState's cached_property
+
+
+def quick_replace(obj, changes: dict, cached: tuple = ()):
+    """dataclasses.replace for a frozen dataclass without __post_init__, at a seventh of its cost.
+
+    On a module's path twice a tick. ``cached``: cached_property names to drop (they depend on fields).
+    """
+    new = object.__new__(type(obj))
+    values = new.__dict__
+    values.update(obj.__dict__)
+    for name in cached:
+        values.pop(name, None)
+    values.update(changes)
+    return new
 
 
 def plain_state(source) -> PlainShapeState:
@@ -65,12 +81,16 @@ def plain_state(source) -> PlainShapeState:
     for name in _FIELDS:
         value = getattr(source, name)
         if name in _SEQUENCES:
-            values[name] = tuple(value.tolist() if hasattr(value, "tolist") else map(float, value))
+            if type(value) is not tuple or not {*map(type, value)} <= _FLOAT_ONLY:  # a decoded message's are
+                value = tuple(value.tolist() if hasattr(value, "tolist") else map(float, value))
         elif name == "basis":
-            values[name] = str(value)
+            value = str(value)
         else:
-            values[name] = int(value) if name == "first_index" else float(value)
-    return PlainShapeState(**values)
+            value = int(value) if name == "first_index" else float(value)
+        values[name] = value
+    state = object.__new__(PlainShapeState)  # every field converted: the frozen __init__ adds nothing
+    state.__dict__.update(values)
+    return state
 
 
 def central_feedback(msg) -> CentralFeedback:
@@ -93,17 +113,17 @@ def advance_plain(state: PlainShapeState, params: ShapeParams, t: float) -> Plai
     changes = {"t": t, "temporal_phase": phase,
                "phase_deviation": state.phase_deviation + state.phase_deviation_rate * elapsed}
     if not state.travelling:
-        return replace(state, **changes)
+        return quick_replace(state, changes, _CACHED)
     pad = window_padding(params)
     if 0 <= head_window(phase, state.first_index) < len(state.omega_s):
         # Fast path for a module: same windows, re-anchored, while they still cover the body.
         edges = travelling_edges(phase, state.first_index, state.omega_s)
         if edges[0] <= -0.5 * pad:
-            return replace(state, edges=tuple(edges), **changes)
+            return quick_replace(state, {**changes, "edges": tuple(edges)}, _CACHED)
     columns = {name: getattr(state, name) for name in WINDOW_COLUMNS}
     first, cols, edges = maintain_windows(phase, state.first_index, columns, window_births(params), pad)
-    return replace(state, first_index=first, edges=tuple(edges), **{k: tuple(v) for k, v in cols.items()},
-                   **changes)
+    return quick_replace(state, {**changes, "first_index": first, "edges": tuple(edges),
+                                 **{k: tuple(v) for k, v in cols.items()}}, _CACHED)
 
 
 def joint_setpoint(state, params: ShapeParams, s: float, t: float) -> float:

@@ -16,7 +16,7 @@ from head_planner.cpg import (
     CentralFeedback, NeighborPhase, Oscillator, initial_oscillators, nominal_offset, uniform_spacing,
 )
 from head_planner.joints import active_arc_length_list, joint_arc_length
-from head_planner.module_side import central_feedback, cpg_joint_update, joint_setpoint, plain_state
+from head_planner.module_side import central_feedback, cpg_joint_update, joint_setpoint, plain_state, quick_replace
 from head_planner.params import CPGParams, ShapeParams
 from head_planner.presets import controller_params
 from modules.policy import HOLDING, OK, STOP_MODES, Deadlines, command_mode, hold_angle, module_status
@@ -148,7 +148,7 @@ def update(spec: ModuleSpec, state: State, inputs: Inputs) -> tuple[State, Outpu
         state = _with_core_shape(state, inputs.shape)
         setpoint, mode = joint_setpoint(state.core_shape, spec.params, spec.s, inputs.shape_t), "position"
     command = clamp_to_joint_range(setpoint, spec.sea.joint_limit)
-    state = replace(state, status=status, hold=hold, last_command=command)
+    state = quick_replace(state, {"status": status, "hold": hold, "last_command": command})
     return state, Outputs(command, mode, float(setpoint), float(torque), status, neighbor)
 
 
@@ -156,7 +156,7 @@ def _with_core_shape(state: State, msg: messages.ShapeState) -> State:
     key = (msg.sender, msg.epoch, msg.seq, msg.tick)
     if key == state.shape_key:
         return state
-    return replace(state, core_shape=plain_state(msg), shape_key=key)
+    return quick_replace(state, {"core_shape": plain_state(msg), "shape_key": key})
 
 
 def _cpg(spec: ModuleSpec, state: State, inputs: Inputs, torque: float):

@@ -344,6 +344,27 @@ def test_fast_path_never_accepts_what_the_full_check_rejects(spec, x):
         schema.check_value(spec, x)  # must not raise
 
 
+VALID = {ModuleFeedback: FEEDBACK, ShapeState: SHAPE}
+
+
+@FAST
+@given(st.sampled_from(sorted(VALID, key=lambda c: c.__name__)), st.data(), ANY_VALUE)
+def test_the_compiled_check_of_a_whole_message_agrees_with_the_field_checks(cls, data, x):
+    wire = to_wire(VALID[cls])
+    assert cls.SCHEMA.fast(wire)  # a valid message takes the fast path
+    name = data.draw(st.sampled_from(sorted(cls.SCHEMA.field_names)))
+    wire[name] = x
+    spec = next(s for s in cls.SCHEMA.fields if s.name == name)
+    try:
+        schema.check_value(spec, x)
+        accepted = True
+    except MessageError:
+        accepted = False
+    assert cls.SCHEMA.fast(wire) <= accepted  # never passes what a field's full check rejects
+    built = cls.SCHEMA.build(to_wire(VALID[cls]))
+    assert type(built) is cls and built == VALID[cls]
+
+
 def spec_owner(spec):
     return next(cls for cls in MESSAGES if spec in cls.SCHEMA.fields)
 

@@ -185,10 +185,15 @@ class Schema:
     doc: str = ""
     field_names: frozenset[str] = frozenset()
     checkers: tuple = ()  # (name, spec, fast_ok) per field, see _fast_check
+    fast: Callable[[dict], bool] | None = None  # all fields' quick tests in one function (_compile)
+    build: Callable[[dict], Any] | None = None  # the message of a checked wire map
 
     def __post_init__(self):
         object.__setattr__(self, "field_names", frozenset(f.name for f in self.fields))
         object.__setattr__(self, "checkers", tuple((f.name, f, _fast_check(f)) for f in self.fields))
+        fast, build = _compile(self)
+        object.__setattr__(self, "fast", fast)
+        object.__setattr__(self, "build", build)
 
 
 def message(name: str, version: int, invariants: tuple[Invariant, ...] = ()):
@@ -302,58 +307,81 @@ def check_value(spec: FieldSpec, x: Any) -> None:
 _INF = math.inf
 
 
-def _fast_check(spec: FieldSpec) -> Callable[[Any], bool]:
-    """A quick predicate that is True only for values check_value accepts.
+def _literal(value: float, ns: dict) -> str:
+    """Source text of a bound: the exact literal, or a name in ``ns`` for infinities."""
+    if value == _INF or value == -_INF:
+        name = "_INF" if value > 0 else "_NINF"
+        ns[name] = value
+        return name
+    return repr(value)
 
-    Only an accelerator: when it says False, check_value decides (and names
-    the reason). Comparisons are False for NaN, and ``-inf < x < inf``
-    rejects infinities, so one chained comparison covers type-checked floats.
+
+def _fast_expr(spec: FieldSpec, ns: dict) -> str:
+    """Source of a quick test of ``x`` that is True only for values check_value accepts.
+
+    Only an accelerator: when it is False, check_value decides (and names the
+    reason). Comparisons are False for NaN, and ``-inf < x < inf`` rejects
+    infinities, so one chained comparison covers type-checked floats. Objects
+    it needs (patterns, type sets) go into ``ns`` under names unique to the field.
     """
-    kind = spec.kind
-    lo = (-_INF if spec.lo is None else spec.lo)
-    hi = (_INF if spec.hi is None else spec.hi)
-    lo_strict = spec.lo is None or spec.lo_open
-    hi_strict = spec.hi is None
+    kind, tag = spec.kind, spec.name
+    lo = _literal(-_INF if spec.lo is None else spec.lo, ns)
+    hi = _literal(_INF if spec.hi is None else spec.hi, ns)
+    lo_op = "<" if spec.lo is None or spec.lo_open else "<="
+    hi_op = "<" if spec.hi is None else "<="
     if kind == FLOAT:
-        if lo_strict and hi_strict:
-            return lambda x: type(x) is float and lo < x < hi
-        if lo_strict:
-            return lambda x: type(x) is float and lo < x <= hi
-        if hi_strict:
-            return lambda x: type(x) is float and lo <= x < hi
-        return lambda x: type(x) is float and lo <= x <= hi
+        return f"type(x) is float and {lo} {lo_op} x {hi_op} {hi}"
     if kind == INT:
-        return lambda x: type(x) is int and lo <= x <= hi
+        return f"type(x) is int and {lo} <= x <= {hi}"
     if kind == BOOL:
-        return lambda x: type(x) is bool
+        return "type(x) is bool"
     if kind == STR:
         n = spec.max_len if spec.max_len is not None else _INF
         if spec.choices:
-            choices = frozenset(spec.choices)
-            return lambda x: type(x) is str and x in choices
+            ns[f"_choices_{tag}"] = frozenset(spec.choices)
+            return f"type(x) is str and x in _choices_{tag}"
+        test = f"type(x) is str and len(x) <= {_literal(n, ns)}"
         if spec.pattern:
-            rx = re.compile(spec.pattern)
-            return lambda x: type(x) is str and len(x) <= n and rx.fullmatch(x) is not None
-        return lambda x: type(x) is str and len(x) <= n
+            ns[f"_match_{tag}"] = re.compile(spec.pattern).fullmatch
+            test += f" and _match_{tag}(x) is not None"
+        return test
     if kind in (FLOATS, INTS):
-        want = float if kind == FLOATS else int
-        n_lo, n_hi = spec.min_len, (spec.max_len if spec.max_len is not None else _INF)
-        lo_ok = (lambda m: lo < m) if lo_strict else (lambda m: lo <= m)
-        hi_ok = (lambda m: m < hi) if hi_strict else (lambda m: m <= hi)
+        n_hi = _literal(spec.max_len if spec.max_len is not None else _INF, ns)
+        ns["_FLOAT_ONLY"], ns["_INT_ONLY"], ns["_isfinite"] = frozenset({float}), frozenset({int}), math.isfinite
+        items = "{*map(type, x)} <= " + ("_FLOAT_ONLY" if kind == FLOATS else "_INT_ONLY")
+        if kind == FLOATS:
+            items += " and _isfinite(sum(x))"  # any NaN or inf (or an overflow: then the full check)
+        if spec.lo is not None or kind == INTS:  # finite floats need no test against -inf or inf
+            items += f" and {lo} {lo_op} min(x)"
+        if spec.hi is not None or kind == INTS:
+            items += f" and max(x) {hi_op} {hi}"
+        return f"type(x) is list and {spec.min_len} <= len(x) <= {n_hi} and (not x or ({items}))"
+    return "False"  # COUNTS: always the full check
 
-        def items_ok(x):
-            if type(x) is not list or not n_lo <= len(x) <= n_hi:
-                return False
-            if not x:
-                return True
-            if not all(type(v) is want for v in x):
-                return False
-            if want is float and not math.isfinite(sum(x)):  # any NaN or inf (or overflow)
-                return False
-            return lo_ok(min(x)) and hi_ok(max(x))
 
-        return items_ok
-    return lambda x: False  # COUNTS: always the full check
+def _fast_check(spec: FieldSpec) -> Callable[[Any], bool]:
+    """The quick test of one field as a function (see _fast_expr)."""
+    ns: dict = {}
+    return eval(f"lambda x: {_fast_expr(spec, ns)}", ns)
+
+
+def _compile(schema: "Schema") -> tuple[Callable[[dict], bool], Callable[[dict], Any]]:
+    """(every field passes its quick test, build the message) of a checked wire map, as generated code.
+
+    One function per message type instead of a call per field: decoding is on every
+    control loop's path, and a ShapeState has 24 fields.
+    """
+    ns: dict = {"_new": object.__new__, "_cls": schema.cls}
+    lines = ["def fast(w):"]
+    for spec in schema.fields:
+        lines += [f"    x = w[{spec.name!r}]", f"    if not ({_fast_expr(spec, ns)}): return False"]
+    lines += ["    return True", "def build(w):", "    m = _new(_cls)", "    m.__dict__.update({"]
+    for spec in schema.fields:
+        value = f"w[{spec.name!r}]"
+        lines.append(f"        {spec.name!r}: {f'tuple({value})' if spec.kind in (FLOATS, INTS) else value},")
+    lines += ["    })", "    return m"]
+    exec("\n".join(lines), ns)
+    return ns["fast"], ns["build"]
 
 
 def check_wire(schema: Schema, wire: Any) -> None:
@@ -372,10 +400,9 @@ def check_wire(schema: Schema, wire: Any) -> None:
         if extra:
             raise MessageError(UNKNOWN_FIELD, ", ".join(extra[:5]))
         raise MessageError(MISSING_FIELD, ", ".join(sorted(names - wire.keys())))
-    for name, spec, fast_ok in schema.checkers:
-        x = wire[name]
-        if not fast_ok(x):
-            check_value(spec, x)  # the authoritative check: raises with the reason
+    if not schema.fast(wire):
+        for spec in schema.fields:
+            check_value(spec, wire[spec.name])  # the authoritative check: raises with the reason
     for rule in schema.invariants:
         problem = rule(wire)
         if problem:
@@ -464,11 +491,7 @@ def unpack(data: Any, max_bytes: int = DEFAULT_MAX_BYTES) -> Any:
 def from_wire(schema: Schema, wire: Any) -> Any:
     """Check an unpacked map and build the message (lists become tuples)."""
     check_wire(schema, wire)
-    msg = object.__new__(schema.cls)  # fields are checked: skip the frozen __init__'s setattr calls
-    msg.__dict__.update(
-        (name, tuple(x) if type(x) is list else x)
-        for name, x in ((s.name, wire[s.name]) for s in schema.fields))
-    return msg
+    return schema.build(wire)  # fields are checked: skip the frozen __init__'s setattr calls
 
 
 def decode(data: Any, cls: type, max_bytes: int = DEFAULT_MAX_BYTES) -> Any:
