@@ -37,12 +37,15 @@ def test_module_setpoints_equal_the_head_shape(name, joint_s):
                                    shape_function(state, s_any), atol=1e-12, rtol=0)
 
 
-@pytest.mark.parametrize("name", ["amp-wave-phase", "gaussian-amp", "decentral"])
+@pytest.mark.parametrize("name", ["amp-wave-phase", "gaussian-amp", "decentral", "central"])
 def test_dead_reckoning_equals_unforced_broadcasts(name, joint_s):
     """A module that hears nothing for 0.6 s computes what the unforced head would have sent."""
     params = controller_params(name, initial_phase=0.5)
     last = initial_shape_state(params, joint_s, 1.0)
     head = last
+    # used once on time first, as a module does: nothing it caches may leak into the reckoned states
+    np.testing.assert_allclose([joint_setpoint(last, params, s, last.t) for s in joint_s],
+                               shape_function(last, joint_s), atol=1e-12, rtol=0)
     for k in range(1, 121):
         t = 1.0 + k * 0.005
         head = head_step(head, params, joint_s, np.zeros(len(joint_s)), t, 0.005)
