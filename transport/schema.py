@@ -184,14 +184,14 @@ class Schema:
     cls: type
     doc: str = ""
     field_names: frozenset[str] = frozenset()
-    checkers: tuple = ()  # (name, spec, fast_ok) per field, see _fast_check
+    checkers: tuple = ()  # (name, spec, fast_ok) per field, see _compile
     fast: Callable[[dict], bool] | None = None  # all fields' quick tests in one function (_compile)
     build: Callable[[dict], Any] | None = None  # the message of a checked wire map
 
     def __post_init__(self):
         object.__setattr__(self, "field_names", frozenset(f.name for f in self.fields))
-        object.__setattr__(self, "checkers", tuple((f.name, f, _fast_check(f)) for f in self.fields))
-        fast, build = _compile(self)
+        checkers, fast, build = _compile(self)
+        object.__setattr__(self, "checkers", checkers)
         object.__setattr__(self, "fast", fast)
         object.__setattr__(self, "build", build)
 
@@ -359,29 +359,26 @@ def _fast_expr(spec: FieldSpec, ns: dict) -> str:
     return "False"  # COUNTS: always the full check
 
 
-def _fast_check(spec: FieldSpec) -> Callable[[Any], bool]:
-    """The quick test of one field as a function (see _fast_expr)."""
-    ns: dict = {}
-    return eval(f"lambda x: {_fast_expr(spec, ns)}", ns)
+def _compile(schema: "Schema") -> tuple[tuple, Callable[[dict], bool], Callable[[dict], Any]]:
+    """Generated code of a message type from its field specs, each quick test written once:
 
-
-def _compile(schema: "Schema") -> tuple[Callable[[dict], bool], Callable[[dict], Any]]:
-    """(every field passes its quick test, build the message) of a checked wire map, as generated code.
-
-    One function per message type instead of a call per field: decoding is on every
-    control loop's path, and a ShapeState has 24 fields.
+    ((name, spec, quick test) per field, all quick tests of a wire map in one call,
+    build the message of a checked wire map). One function per message type instead of
+    a call per field: decoding is on every control loop's path, and a ShapeState has 24 fields.
     """
     ns: dict = {"_new": object.__new__, "_cls": schema.cls}
+    tests = [_fast_expr(spec, ns) for spec in schema.fields]
+    checkers = tuple((spec.name, spec, eval(f"lambda x: {test}", ns)) for spec, test in zip(schema.fields, tests))
     lines = ["def fast(w):"]
-    for spec in schema.fields:
-        lines += [f"    x = w[{spec.name!r}]", f"    if not ({_fast_expr(spec, ns)}): return False"]
+    for spec, test in zip(schema.fields, tests):
+        lines += [f"    x = w[{spec.name!r}]", f"    if not ({test}): return False"]
     lines += ["    return True", "def build(w):", "    m = _new(_cls)", "    m.__dict__.update({"]
     for spec in schema.fields:
         value = f"w[{spec.name!r}]"
         lines.append(f"        {spec.name!r}: {f'tuple({value})' if spec.kind in (FLOATS, INTS) else value},")
     lines += ["    })", "    return m"]
     exec("\n".join(lines), ns)
-    return ns["fast"], ns["build"]
+    return checkers, ns["fast"], ns["build"]
 
 
 def check_wire(schema: Schema, wire: Any) -> None:
@@ -400,9 +397,11 @@ def check_wire(schema: Schema, wire: Any) -> None:
         if extra:
             raise MessageError(UNKNOWN_FIELD, ", ".join(extra[:5]))
         raise MessageError(MISSING_FIELD, ", ".join(sorted(names - wire.keys())))
-    if not schema.fast(wire):
-        for spec in schema.fields:
-            check_value(spec, wire[spec.name])  # the authoritative check: raises with the reason
+    if not schema.fast(wire):  # some field is bad or unusual: the full check of those that fail their quick test
+        for name, spec, fast_ok in schema.checkers:
+            x = wire[name]
+            if not fast_ok(x):
+                check_value(spec, x)  # the authoritative check: raises with the reason
     for rule in schema.invariants:
         problem = rule(wire)
         if problem:
