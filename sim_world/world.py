@@ -55,13 +55,15 @@ def timed(function, timers: dict, key: str):
     return wrapper
 
 
-def _urdf_path(robot: RobotParams) -> str:
-    """The shipped URDF for the default body, else a generated one in a temporary folder."""
+def _load_robot(client: BulletClient, robot: RobotParams, **kwargs) -> int:
+    """Load the shipped URDF for the default body, else one generated into a temporary
+    folder that is removed once PyBullet has read it (a world per trial would leak one)."""
     if robot_urdf(robot) == robot_urdf(RobotParams()):  # spring and encoders are not in the URDF
-        return str(DEFAULT_URDF_PATH)
+        return client.loadURDF(str(DEFAULT_URDF_PATH), **kwargs)
     import tempfile
 
-    return str(write_urdf(f"{tempfile.mkdtemp(prefix='sea_snake_')}/sea_snake.urdf", robot))
+    with tempfile.TemporaryDirectory(prefix="sea_snake_") as folder:
+        return client.loadURDF(str(write_urdf(f"{folder}/sea_snake.urdf", robot)), **kwargs)
 
 
 class SnakeWorld:
@@ -85,9 +87,9 @@ class SnakeWorld:
             plane = c.createMultiBody(0.0, c.createCollisionShape(pybullet.GEOM_PLANE),
                                       basePosition=[0, 0, -0.5 * robot.diameter])
             c.changeDynamics(plane, -1, lateralFriction=world.mu_ground, restitution=0.0)
-        self.body = c.loadURDF(_urdf_path(robot), basePosition=[pose.x, pose.y, 0.0],
-                               baseOrientation=c.getQuaternionFromEuler([0, 0, pose.heading]),
-                               flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        self.body = _load_robot(c, robot, basePosition=[pose.x, pose.y, 0.0],
+                                baseOrientation=c.getQuaternionFromEuler([0, 0, pose.heading]),
+                                flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
         n = robot.n_modules
         self._joints, self._pieces = list(range(n)), list(range(-1, n))
         for link in self._pieces:

@@ -1,11 +1,15 @@
 """The robot URDF: loads in a fresh client, 18 revolute joints alternating yaw / pitch."""
+import tempfile
+
 import numpy as np
 import pybullet
 import pytest
 from pybullet_utils.bullet_client import BulletClient
 
-from sim_world.params import RobotParams
+from sim_world.geometry import Pose
+from sim_world.params import RobotParams, WorldParams
 from sim_world.urdf import DEFAULT_URDF_PATH, robot_urdf, write_urdf
+from sim_world.world import SnakeWorld
 
 
 def test_shipped_urdf_is_the_generated_default():
@@ -39,3 +43,13 @@ def test_urdf_loads_with_alternating_revolute_joints(source, tmp_path):
 def test_urdf_follows_the_params():
     text = robot_urdf(RobotParams(n_modules=6, joint_limit=1.0))
     assert text.count('type="revolute"') == 6 and 'lower="-1"' in text
+
+
+def test_a_world_of_another_body_leaves_no_urdf_behind(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    robot = RobotParams(n_modules=6)
+    pose = Pose(0.0, 0.0, 0.0, np.zeros(robot.n_modules))
+    with SnakeWorld(robot, WorldParams(), pose, np.zeros((0, 2)), 0.02) as world:
+        world.step(0.01)
+        assert world.read_encoders().output.shape == (6,)
+    assert list(tmp_path.iterdir()) == []
