@@ -541,6 +541,8 @@ def analyse(out: dict, baseline: dict | None = None) -> dict:
     row["head_drops"] = sum(1 for n in heads for e in ev[n] if e["event"] == "module_dropped" and e["t"] < t_end)
     row["takeovers"] = sum(1 for n in heads for e in ev[n] if e["event"] == "takeover" and e["t"] < t_end)
     row["world_missed_ticks"] = dist.get("missed_ticks")
+    row["world_stalls"], row["world_longest_stall_s"] = dist.get("stalls"), dist.get("longest_stall_s")
+    row["unstable"] = world.get("unstable")
     for f in sc["faults"]:
         row["faults"].append(analyse_fault(f, out, active, modules))
     if row["faults"]:

@@ -46,6 +46,7 @@ from transport.session import ConfigError, Decoder, add_config_arguments, config
 PROGRESS_PERIOD = 0.5  # s of wall time between progress lines
 STALE_COMMAND_S = 0.25  # realtime: a position command from encoders older than this is refused
 CATCH_UP_S = 0.25  # realtime: the world makes up ticks this late back to back; later, it drops them
+STALL_S = 0.05  # realtime: a tick this late is counted as a stall (a module's encoder timeout)
 
 
 class WorldLink:
@@ -179,6 +180,22 @@ class LockstepSource:
         return self.command
 
 
+@dataclasses.dataclass
+class StallMeter:
+    """Episodes of ticks that started more than ``threshold`` s late. The motors keep their
+    commands through a stall's made-up ticks in simulated time (tuning/experiments/loop_delay.py)."""
+
+    threshold: float = STALL_S
+    count: int = 0
+    longest: float = 0.0  # s, the latest start of any tick
+    _late: float = 0.0
+
+    def see(self, late: float) -> None:
+        if late > self.threshold >= self._late:
+            self.count += 1
+        self.longest, self._late = max(self.longest, late), late
+
+
 class RealtimeSource:
     """One tick per control period on the wall clock; the newest command of each module."""
 
@@ -195,9 +212,10 @@ class RealtimeSource:
         self._stale_logged: dict[int, float] = {}  # module -> when its last stale_command event went out
         self.max_abs_command = 0.0  # rad, largest |command| applied
         self.modes: dict[str, int] = {}  # commands applied, by mode
+        self.stalls = StallMeter()
 
     def __call__(self, tick: int, enc):
-        self.clock.wait(self.stop)
+        self.stalls.see(self.clock.wait(self.stop))
         if self.stop:
             return None
         now = time.monotonic()
@@ -335,10 +353,12 @@ def main(argv: list[str] | None = None) -> int:
     if isinstance(source, RealtimeSource):
         out["distributed"].update(missed_ticks=source.clock.missed, stale_commands=source.stale,
                                   max_abs_command=source.max_abs_command, modes_applied=source.modes,
-                                  superseded=link.superseded)
+                                  superseded=link.superseded, stalls=source.stalls.count,
+                                  longest_stall_s=source.stalls.longest)
     log_event(log, "stopped", rejected=out["distributed"]["rejected"],
               **{k: out["distributed"][k]
-                 for k in ("missed_ticks", "stale_commands", "max_abs_command", "superseded")
+                 for k in ("missed_ticks", "stale_commands", "max_abs_command", "superseded", "stalls",
+                           "longest_stall_s")
                  if k in out["distributed"]})
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

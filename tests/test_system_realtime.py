@@ -16,8 +16,10 @@ def realtime_run(tmp_path, seed: int) -> dict:
                     "amp-wave-phase", "--seed", str(seed), "--duration", "30", "--robot", f"realtime{seed}")
     print(f"realtime run, seed {seed}:", {k: result.get(k) for k in ("escaped", "cycles_per_meter", "sim_time_s",
                                                                      "unstable")},
-          "world missed ticks", result["distributed"].get("missed_ticks"))
+          "world missed ticks", result["distributed"].get("missed_ticks"),
+          "stalls", result["distributed"].get("stalls"), "longest", result["distributed"].get("longest_stall_s"))
     assert result["distributed"]["mode"] == "realtime"
+    assert (result["distributed"]["stalls"] > 0) == (result["distributed"]["longest_stall_s"] > 0.05)
     rec = result["launch"]
     assert rec["modules_fresh_max"] == 18
     assert rec["loop_rate_hz_median"] > 20.0, rec
