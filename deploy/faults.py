@@ -667,6 +667,8 @@ def _cell(row: dict, key: str) -> str:
         return "-" if v is None else ("ok" if v else "PAST")
     if v is None:
         return "-"
+    if key == "escaped" and not v and row.get("unstable"):
+        return "unstable"  # stopped by the blow-up check, not jammed or out of time
     if isinstance(v, bool):
         return "yes" if v else "no"
     if isinstance(v, float):

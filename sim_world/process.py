@@ -187,7 +187,7 @@ class StallMeter:
 
     threshold: float = STALL_S
     count: int = 0
-    longest: float = 0.0  # s, the latest start of any tick
+    longest: float = 0.0  # s, the most any tick started late
     _late: float = 0.0
 
     def see(self, late: float) -> None:

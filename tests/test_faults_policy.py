@@ -123,3 +123,13 @@ def test_a_module_dropped_before_its_kill_is_detected_by_its_token():
     res = analyse_fault({"kind": "kill", "target": 2}, out, [0, 2, 4], {})
     assert res["already_dropped"] and res["drop_reason"] == "token"
     assert abs(res["detection_ms"] - 24.0) < 1e-9
+
+
+def test_the_table_tells_a_blow_up_stop_from_a_jam():
+    from deploy.faults import table
+
+    rows = [{"scenario": name, "transport": "tcp", "escaped": escaped, "unstable": unstable, "crashes": []}
+            for name, escaped, unstable in (("a", True, False), ("b", False, False), ("c", False, True))]
+    lines = table(rows).splitlines()
+    assert lines[0].split()[:6] == ["scenario", "link", "detect", "ms", "recover", "ms"]
+    assert [line.split()[4] for line in lines[1:]] == ["yes", "no", "unstable"]  # after the two "-" latencies

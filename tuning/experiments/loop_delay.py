@@ -14,6 +14,8 @@ time on the in-process trial (100 Hz, 40 s, the escape scenarios' seeds):
   stallP   each tick with probability P the world stalls and then makes up 5-25 ticks back to
            back: every motor keeps its last command through them (the modules hold on stale
            encoders, and no new command arrives during the burst);
+  startS   each module holds the start pose for 0-S ticks (uniform) before its first command,
+           as modules whose first broadcast comes late do (the realtime start);
   lead     with stall: through a stall's burst every motor has the wave's command for the burst's
            end (modules that kept commanding the wave through stale encoders), not its last one;
   slewR    after a hold (hold, stall), a module's command moves back to the wave at R rad/s at most.
@@ -31,7 +33,7 @@ DROP_TICKS, HOLD_TICKS = 10, 3
 
 
 def parse(factors: str) -> dict:
-    out = {"fb": 0, "cmd": 0, "drop": 0.0, "hold": 0.0, "late": 0.0, "skip": 0.0, "stall": 0.0, "slew": 0.0, "lead": 0}
+    out = {"fb": 0, "cmd": 0, "drop": 0.0, "hold": 0.0, "late": 0.0, "skip": 0.0, "stall": 0.0, "slew": 0.0, "lead": 0, "start": 0}
     for part in filter(lambda p: p not in ("", "none"), factors.split("+")):
         match = re.fullmatch(r"([a-z]+)([0-9.]*)", part)
         if match is None or match[1] not in out:
@@ -60,6 +62,7 @@ def one(args):
     applied = np.zeros(robot.n_modules)
     catching = np.zeros(robot.n_modules, dtype=bool)
     stall = [0]  # ticks left of the current stall
+    first_command = rng.integers(0, f["start"] + 1, size=robot.n_modules)  # start: per module
     lead = np.zeros(len(active))
     head = {"state": None, "sent_at": 0.0, "asleep": 0}  # skip: the broadcast state and when it went out
 
@@ -112,7 +115,10 @@ def one(args):
             target = np.where(catching, np.clip(fresh, applied - reach, applied + reach), fresh)
             catching[:] = catching & (np.abs(target - fresh) > 1e-9)
             fresh = target
-        applied[:] = np.where(held > 0, applied, fresh)
+        if tick == 0:
+            applied[:] = enc.motor  # the motors hold the start pose until their first command
+        starting = tick < first_command
+        applied[:] = np.where(held > 0, applied, np.where(starting, applied, fresh))
         return applied
 
     r = run_loop(cfg, init, source, ctrl.omega_t)
