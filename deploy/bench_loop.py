@@ -540,10 +540,12 @@ def _common(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--json", type=Path, default=None, help="write the figures here")
     ap.add_argument("--log-dir", type=Path, default=None, help="logs and probe records (default: a temp dir)")
     # experiments: a prototype script run instead of `snake module` (an extra "proto" run beside ours),
-    # a Zenoh JSON5 file for every process, clients of a router hub instead of a peer mesh
+    # a Zenoh JSON5 file for every process
     ap.add_argument("--module-wrapper", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--zenoh-config", default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--client-mode", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--client-mode", action="store_true",
+                    help=f"every process a Zenoh client of the hub's router (a star), as above {STAR_ABOVE} "
+                         "modules, instead of a peer mesh; the plain loop too")
 
 
 def _finish(result: dict, args) -> int:
