@@ -49,6 +49,14 @@ def positive(text: str) -> float:
     return value
 
 
+def non_negative(text: str) -> float:
+    """A finite number >= 0, or a clear error."""
+    value = finite(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
+    return value
+
+
 def add_run_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """--controller, --modules, --mode, --rate, --initial-phase, --overrides, timeouts."""
     g = parser.add_argument_group("run")

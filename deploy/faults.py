@@ -48,15 +48,15 @@ ROBOT = "faults"
 JOINT_LIMIT = 1.57  # rad, transport.messages.JOINT_LIMIT (not imported: no Zenoh in the harness)
 START_TIMEOUT = 120.0  # s for every process to be up (2 cores, ~10 Python processes)
 STOP_GRACE = 5.0
-FAULT_KINDS = ("kill", "kill_restart", "freeze", "partition", "loss", "bandwidth", "head_kill", "head_partition",
-               "world_kill", "flood")
+FAULT_KINDS = ("kill", "kill_restart", "freeze", "partition", "cut", "loss", "bandwidth", "head_kill",
+               "head_partition", "world_kill", "flood")
 
 
 @dataclass(frozen=True)
 class Fault:
     """One injection: ``kind`` at ``at`` s after the first tick, lasting ``hold`` s, on ``target``.
 
-    target: a module index (kill, kill_restart, freeze, partition, bandwidth), or
+    target: a module index (kill, kill_restart, freeze, partition, cut: from the head only, bandwidth), or
     ignored (head_*, world_kill, flood, loss: every host). ``amount``: % for loss,
     kbit/s for bandwidth, bursts/s for flood.
     """
@@ -101,6 +101,8 @@ SCENARIOS = {s.name: s for s in (
     _s("module-kill-restart", "module 2 SIGKILLed at 3 s, restarted 1 s later", Fault("kill_restart", 3.0, 1.0)),
     _s("module-freeze", "module 2 SIGSTOPped for 2 s, then SIGCONT", Fault("freeze", 3.0, 2.0)),
     _s("module-partition", "module 2's link down for 2 s", Fault("partition", 3.0, 2.0)),
+    _s("module-head-cut", "module 2 and the head cut off from each other for 2 s, each keeping its other links",
+       Fault("cut", 3.0, 2.0)),
     _s("loss-10", "10 % packet loss on every link, the whole run", Fault("loss", 0.0, 1e9, amount=10)),
     _s("loss-30", "30 % packet loss on every link, the whole run", Fault("loss", 0.0, 1e9, amount=30)),
     _s("head-kill-standby", "active head SIGKILLed at 3 s, a standby takes over", Fault("head_kill", 3.0),
@@ -135,7 +137,8 @@ SCENARIOS = {s.name: s for s in (
        Fault("loss", 0.0, 1e9, amount=10), modules=18, duration=40.0, stop_on_escape=True, rate=100.0,
        transport="udp"),
 )}
-DEFAULT_SET = ("baseline", "module-kill-restart", "module-freeze", "module-partition", "loss-10", "loss-30",
+DEFAULT_SET = ("baseline", "module-kill-restart", "module-freeze", "module-partition", "module-head-cut", "loss-10",
+               "loss-30",
                "head-kill-standby", "head-kill-alone", "head-partition", "world-kill", "flood", "head-bandwidth",
                "module-kill-restart-udp", "head-kill-standby-udp", "loss-10-udp")
 
@@ -292,6 +295,11 @@ class LabRun:
         self.lab.link(name, up)
         return self._rec("link_up" if up else "link_down", name, t)
 
+    def cut(self, name: str, on: bool) -> float:
+        t = time.monotonic()
+        self.lab.cut(name, self.active_head(), on)
+        return self._rec("cut" if on else "uncut", name, t)
+
     def loss(self, percent: int) -> float:
         t = time.monotonic()
         for host in self.lab.hosts:
@@ -349,6 +357,8 @@ class LabRun:
                           (end, "cont", lambda m=m: self.freeze(m, False))]
             elif f.kind == "partition":
                 steps += [(f.at, "down", lambda m=m: self.link(m, False)), (end, "up", lambda m=m: self.link(m, True))]
+            elif f.kind == "cut":
+                steps += [(f.at, "cut", lambda m=m: self.cut(m, True)), (end, "uncut", lambda m=m: self.cut(m, False))]
             elif f.kind == "loss":
                 steps.append((f.at, "loss", lambda a=f.amount: self.loss(a)))
                 if end < self.sc.duration:
@@ -563,9 +573,9 @@ def analyse_fault(f: dict, out: dict, active: list, modules: dict) -> dict:
         found = [e for e in (_first(ev[n], what, after, **match) for n in heads) if e]
         return min(found, key=lambda e: e["t"]) if found else None
 
-    if kind in ("kill", "kill_restart", "freeze", "partition"):
+    if kind in ("kill", "kill_restart", "freeze", "partition", "cut"):
         start = _action(rec, {"kill": "sigkill", "kill_restart": "sigkill", "freeze": "sigstop",
-                              "partition": "link_down"}[kind], m)
+                              "partition": "link_down", "cut": "cut"}[kind], m)
         drop = head_event("module_dropped", start or 0, index=target)
         # a module the head had dropped by age just before the fault is seen again by its token
         gone = head_event("module_token", start or 0, index=target, alive=False)
@@ -577,7 +587,8 @@ def analyse_fault(f: dict, out: dict, active: list, modules: dict) -> dict:
         res["detection_ms"] = _ms(drop and drop["t"], start)
         res["drop_reason"] = drop and drop["reason"]
         if kind != "kill":
-            end = _action(rec, {"kill_restart": "restart", "freeze": "sigcont", "partition": "link_up"}[kind], m)
+            end = _action(rec, {"kill_restart": "restart", "freeze": "sigcont", "partition": "link_up",
+                                "cut": "uncut"}[kind], m)
             back = end
             if kind == "kill_restart":  # back when a head sees the new process's token
                 tok = head_event("module_token", end or 0, index=target, alive=True)

@@ -124,6 +124,19 @@ class Netlab:
             _run("ip", "netns", "exec", self.switch, "nft", "-f", "-", stdin=rules)
         self._log("loss", host=name, percent=int(percent))
 
+    def cut(self, a: str, b: str, on: bool) -> None:
+        """Drop every packet between hosts a and b at the switch (on), or pass them again; both
+        keep their links to every other host (a partial partition)."""
+        pa, pb = self._port(a), self._port(b)
+        table = f"cut_{pa}_{pb}"
+        _run("ip", "netns", "exec", self.switch, "nft", "delete", "table", "bridge", table, check=False)
+        if on:
+            rules = (f"table bridge {table} {{\n  chain forward {{ type filter hook forward priority 0;\n"
+                     f"    iifname \"{pa}\" oifname \"{pb}\" drop\n    iifname \"{pb}\" oifname \"{pa}\" drop\n"
+                     f"  }}\n}}\n")
+            _run("ip", "netns", "exec", self.switch, "nft", "-f", "-", stdin=rules)
+        self._log("cut" if on else "uncut", host=a, peer=b)
+
     def bandwidth(self, name: str, rate_kbit: int | None) -> None:
         """Limit the host's egress with a token bucket (tc tbf); None clears."""
         host = self.hosts[name]

@@ -51,8 +51,12 @@ class SimulatedHardware:
         self._fresh = False
         self._seq = 0
         self._delay = DelayBaseline()
-        self._pub = declare_control_publisher(session, keys.module_command(robot, index))
-        inbox.subscribe(keys.world_encoders(robot), ENCODERS)
+        self.bind(session, inbox)
+
+    def bind(self, session, inbox: Inbox) -> None:
+        """The command publisher and the encoder subscription on a session (again after a reopen)."""
+        self._pub = declare_control_publisher(session, keys.module_command(self.robot, self.index))
+        inbox.subscribe(keys.world_encoders(self.robot), ENCODERS)
 
     def accept(self, delivery: Delivery, now: float) -> bool:
         """Take an encoder frame from the inbox; True if it was valid and newer."""

@@ -85,3 +85,16 @@ def pitch_command_due(command: tuple[str, float], last: tuple[str, float, float]
     command, so repeating it every frame only loads the network and the world.
     """
     return last is None or command != last[:2] or now - last[2] >= period
+
+
+#: s: the longest wait between session reopens while the inputs stay silent
+REOPEN_MAX_WAIT = 30.0
+
+
+def reopen_due(input_age: float, since_reopen: float, reopen_after: float, attempts: int) -> bool:
+    """Reopen the Zenoh session: an input once received is older than ``reopen_after``, and the
+    wait since the last reopen (``reopen_after`` doubled per attempt that brought nothing back,
+    at most REOPEN_MAX_WAIT) is over. A link that Zenoh never restored gets fresh ones; a sender
+    that is really gone costs a reopen now and then."""
+    wait = min(reopen_after * 2.0 ** attempts, REOPEN_MAX_WAIT)
+    return math.isfinite(input_age) and input_age > reopen_after and since_reopen > wait

@@ -21,8 +21,11 @@ writes the command and feedback. Two waiting policies around the same update:
 Faults (issue 6): the head's broadcast late -> dead reckoning for
 ``--shape-grace`` s, then a safe stop that holds or goes limp (``--safe-stop``);
 encoders older than ``--encoder-timeout`` -> safe stop at once. Only the
-highest head epoch seen is obeyed. Status changes, epoch changes, a resume
-after a freeze and the rejection counts go to the log as ``EVENT`` lines.
+highest head epoch seen is obeyed. Realtime: an input once heard and silent
+for ``--reopen-after`` s reopens the Zenoh session (fresh links and
+declarations, for a link Zenoh does not restore), at doubling waits while it
+stays silent. Status changes, epoch changes, a resume after a freeze, a reopen
+and the rejection counts go to the log as ``EVENT`` lines.
 
 Imports no PyBullet and no plotting (tests check sys.modules).
 """
@@ -35,10 +38,10 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 
-from deploy.args import add_run_arguments, positive
+from deploy.args import add_run_arguments, non_negative, positive
 from head_planner.cpg import NeighborPhase as CoreNeighbor
 from modules import core
-from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, pitch_command_due
+from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, pitch_command_due, reopen_due
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
 from transport import keys
 from transport.inbox import Delivery, Inbox
@@ -48,11 +51,12 @@ from transport.rejections import RejectionCounter
 from transport.runtime import RateMeter, StopFlag, log_event, setup_logging
 from transport.schema import INCONSISTENT, encode
 from transport.staleness import Baselines
-from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
-    declare_control_publisher, open_session
+from transport.session import ConfigError, Decoder, add_config_arguments, close_session, config_from_args, \
+    declare_control_publisher, open_raw_session
 
 SHAPE, NEIGHBOR = "shape", "neighbor"
 RESUME_GAP = 0.25  # s: a realtime loop tick this late means the process was frozen or starved
+REOPEN_AFTER = 2.0  # s: twice the link lease; Zenoh restores a link that comes back in 0.1-0.4 s
 _KEEP_TICKS = 8
 
 
@@ -100,12 +104,14 @@ def core_neighbor(msg: NeighborPhase) -> CoreNeighbor:
 class ModuleProcess:
     """Session objects of one module: hardware, subscriptions, publishers, counters."""
 
-    def __init__(self, session, spec: core.ModuleSpec, robot: str, args, log: logging.Logger):
+    def __init__(self, session, spec: core.ModuleSpec, robot: str, args, log: logging.Logger, conf=None):
         self.spec, self.robot, self.args, self.log = spec, robot, args, log
+        self.session, self.conf = session, conf  # conf: what a reopen opens (None: never reopen)
         self.counter = RejectionCounter()
         self.inbox = Inbox(session)
         self.hw = SimulatedHardware(session, self.inbox, robot, spec.index, spec.n_modules,
                                     encoder_decoder(robot, self.counter))
+        self.reopens = 0  # sessions reopened (ModuleProcess.reopen)
         self.shape_decoder = Decoder(robot, ShapeState, counter=self.counter)
         self.neighbor_decoder = Decoder(robot, NeighborPhase, counter=self.counter)
         self.rx = Received()
@@ -117,6 +123,11 @@ class ModuleProcess:
         self.delays = Baselines()  # per sender: how late each message came (realtime ages)
         self.ignored_heads: set = set()  # (sender, epoch) of lower epochs already logged
         self.first_feedback = True
+        self._bind(session)
+
+    def _bind(self, session) -> None:
+        """Publishers, subscriptions and the token on a session (the hardware's are bound already)."""
+        spec, robot = self.spec, self.robot
         self.feedback_pub = declare_control_publisher(session, keys.module_feedback(robot, spec.index))
         self.neighbor_pub = declare_control_publisher(session, keys.module_neighbor(robot, spec.index)) \
             if spec.is_cpg else None
@@ -127,6 +138,21 @@ class ModuleProcess:
                 if m is not None:
                     self.inbox.subscribe(keys.module_neighbor(robot, m), NEIGHBOR)
         self.token = declare_alive(session, robot, "module", spec.index)  # after the subscriptions
+
+    def reopen(self, conf, why: str, age: float, now: float) -> None:
+        """Close the session and open a new one: a new session id, so every peer makes fresh links
+        and receives our declarations again. Everything the module knows (state, inputs, ages,
+        sequence numbers) stays; samples still queued from the old session are dropped."""
+        self.close()
+        close_session(self.session)
+        self.session = None
+        self.session = open_raw_session(conf)  # the same endpoints; a ConfigError ends the process
+        self.inbox = Inbox(self.session)
+        self.hw.bind(self.session, self.inbox)
+        self._bind(self.session)
+        self.reopens += 1
+        log_event(self.log, "session_reopened", now, index=self.spec.index, input=why, age=round(age, 3),
+                  reopens=self.reopens)
 
     # -- input --------------------------------------------------------------------
     def dispatch(self, d: Delivery, now: float) -> None:
@@ -204,8 +230,11 @@ class ModuleProcess:
             self.neighbor_pub.put(encode(_with(nb, seq=self.seq["neighbor"], stamp=now)))
 
     def close(self) -> None:
+        if self.session is None:  # a reopen that could not open: nothing is declared
+            return
         self.inbox.close()
         self.token.undeclare()
+        self.hw.close()
 
 
 def _missed(p: ModuleProcess) -> int:
@@ -317,6 +346,8 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
     neighbor_timeout = spec.deadlines.shape_grace
     used_shape, used_tick, timer_acts = None, None, 0
     pitch_sent = None  # (mode, angle, when) of a pitch module's last command
+    reopen_after = getattr(p.args, "reopen_after", 0.0) if p.conf is not None else 0.0
+    last_reopen, reopen_attempts = start, 0
     while not stop:
         d = p.inbox.get(min(0.1, max(0.0, last_act + fallback - time.monotonic())))
         now = time.monotonic()
@@ -369,6 +400,16 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
         used_shape, used_tick, last_act = shape_id, reading.tick, now
         if feedback:
             last_feedback = now
+        if reopen_after:  # an input silent for long: a link Zenoh may never restore (README, Faults)
+            ages = [("encoders", inputs.encoder_age)] + ([("shape", shape_age)] if spec.is_active else [])
+            if all(age <= reopen_after for _, age in ages if math.isfinite(age)):
+                reopen_attempts = 0
+            due = next(((what, age) for what, age in ages
+                        if reopen_due(age, now - last_reopen, reopen_after, reopen_attempts)), None)
+            if due is not None:
+                p.reopen(p.conf, *due, now)
+                reopen_attempts += 1
+                last_reopen = last_wake = time.monotonic()  # the reopen's own time is no freeze
     p.missed_ticks = timer_acts
 
 
@@ -387,6 +428,9 @@ def parser() -> argparse.ArgumentParser:
                    help=f"dead-reckon this long (s), then safe-stop (default {d.shape_grace})")
     g.add_argument("--encoder-timeout", type=positive, default=d.encoder_timeout,
                    help=f"encoders older than this (s): safe stop (default {d.encoder_timeout})")
+    g.add_argument("--reopen-after", type=non_negative, default=REOPEN_AFTER,
+                   help=f"realtime: an input silent this long (s) reopens the Zenoh session, then at doubling "
+                        f"waits while it stays silent; 0: never (default {REOPEN_AFTER})")
     add_run_arguments(ap)
     add_config_arguments(ap, mode_flag="--zenoh-mode")
     return ap
@@ -406,22 +450,31 @@ def main(argv: list[str] | None = None) -> int:
     log = setup_logging(f"module{args.index}", args.verbose)
     stop = StopFlag().install()
     try:
-        with open_session(conf) as session:
-            p = ModuleProcess(session, spec, args.robot, args, log)
-            log.info("up: robot %s, %s, %s at %.0f Hz, %s joint, safe stop %s", args.robot, args.controller,
-                     args.mode, args.rate, "active" if spec.is_active else "pitch", spec.stop_mode)
-            log_event(log, "up", index=spec.index)
-            try:
-                (run_lockstep if args.mode == "lockstep" else run_realtime)(p, stop)
-            finally:
-                p.close()
-                log.info("stopped; rejected %s", p.counter.by_reason() or "nothing")
-                log_event(log, "stopped", index=spec.index, rejected=p.counter.by_reason(),
-                          overflow=p.inbox.overflow, old_epoch=p.rx.old_epoch, missed_ticks=_missed(p),
-                          loop_rate_hz=p.rate.rate())
+        session = open_raw_session(conf)
     except ConfigError as err:
         print(f"snake module: error: {err}", file=sys.stderr)
         return 2
+    p = None
+    try:
+        p = ModuleProcess(session, spec, args.robot, args, log, conf)
+        log.info("up: robot %s, %s, %s at %.0f Hz, %s joint, safe stop %s", args.robot, args.controller,
+                 args.mode, args.rate, "active" if spec.is_active else "pitch", spec.stop_mode)
+        log_event(log, "up", index=spec.index)
+        try:
+            (run_lockstep if args.mode == "lockstep" else run_realtime)(p, stop)
+        finally:
+            p.close()
+            log.info("stopped; rejected %s", p.counter.by_reason() or "nothing")
+            log_event(log, "stopped", index=spec.index, rejected=p.counter.by_reason(),
+                      overflow=p.inbox.overflow, old_epoch=p.rx.old_epoch, missed_ticks=_missed(p),
+                      loop_rate_hz=p.rate.rate(), reopens=p.reopens)
+    except ConfigError as err:  # a reopen that could not open
+        print(f"snake module: error: {err}", file=sys.stderr)
+        return 2
+    finally:
+        last = p.session if p is not None else session
+        if last is not None:
+            close_session(last)
     return 0
 
 

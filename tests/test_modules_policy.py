@@ -2,7 +2,9 @@
 import math
 
 from deploy.graph import RunOptions, build_graph, from_json, to_json
-from modules.policy import PITCH_COMMAND_PERIOD, Deadlines, hold_angle, module_status, pitch_command_due
+from modules.policy import (
+    PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, Deadlines, hold_angle, module_status, pitch_command_due, reopen_due,
+)
 from modules.sea import SeaParams
 from sim_world.params import RobotParams
 
@@ -47,3 +49,12 @@ def test_a_pitch_module_sends_a_changed_command_at_once_and_an_unchanged_one_at_
     assert pitch_command_due(("hold", 0.0), last, 4.01)  # a safe stop goes out at once
     assert pitch_command_due(("position", 0.02), last, 4.01)
     assert PITCH_COMMAND_PERIOD < 0.25  # inside the world's stale-command limit (sim_world.process)
+
+
+def test_a_session_is_reopened_only_for_an_input_once_heard_and_at_doubling_waits():
+    assert not reopen_due(math.inf, 100.0, 2.0, 0)  # never heard: starting up, not a lost link
+    assert not reopen_due(1.9, 100.0, 2.0, 0)
+    assert reopen_due(2.1, 2.1, 2.0, 0)
+    assert not reopen_due(10.0, 1.0, 2.0, 0)  # just reopened
+    assert not reopen_due(10.0, 7.9, 2.0, 2) and reopen_due(10.0, 8.1, 2.0, 2)  # third try: 8 s after the second
+    assert reopen_due(100.0, REOPEN_MAX_WAIT + 0.1, 2.0, 10)  # the wait stops growing

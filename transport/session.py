@@ -48,17 +48,26 @@ __all__ = [
 @contextlib.contextmanager
 def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
     """A session that is closed on exit (an unclosed one can hang the interpreter)."""
-    try:
-        session = zenoh.open(config)
-    except zenoh.ZError as exc:  # e.g. the listen port is taken
-        raise ConfigError(f"cannot open session: {clean_zenoh_error(exc)}") from None
+    session = open_raw_session(config)
     try:
         yield session
     finally:
-        try:
-            session.close()
-        except zenoh.ZError as exc:  # e.g. "close operation timed out" on a lossy link: nothing left to do
-            logging.getLogger("transport.session").warning("session close: %s", clean_zenoh_error(exc))
+        close_session(session)
+
+
+def open_raw_session(config: zenoh.Config) -> zenoh.Session:
+    """zenoh.open, with a ConfigError for what it refuses; the caller closes it (close_session)."""
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as exc:  # e.g. the listen port is taken
+        raise ConfigError(f"cannot open session: {clean_zenoh_error(exc)}") from None
+
+
+def close_session(session: zenoh.Session) -> None:
+    try:
+        session.close()
+    except zenoh.ZError as exc:  # e.g. "close operation timed out" on a lossy link: nothing left to do
+        logging.getLogger("transport.session").warning("session close: %s", clean_zenoh_error(exc))
 
 
 def declare_control_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
