@@ -89,12 +89,24 @@ def pitch_command_due(command: tuple[str, float], last: tuple[str, float, float]
 
 #: s: the longest wait between session reopens while the inputs stay silent
 REOPEN_MAX_WAIT = 30.0
+#: every input silent: more likely the module's own link, which Zenoh restores by itself
+ALL_SILENT_FACTOR = 3.0
 
 
-def reopen_due(input_age: float, since_reopen: float, reopen_after: float, attempts: int) -> bool:
-    """Reopen the Zenoh session: an input once received is older than ``reopen_after``, and the
-    wait since the last reopen (``reopen_after`` doubled per attempt that brought nothing back,
-    at most REOPEN_MAX_WAIT) is over. A link that Zenoh never restored gets fresh ones; a sender
-    that is really gone costs a reopen now and then."""
-    wait = min(reopen_after * 2.0 ** attempts, REOPEN_MAX_WAIT)
-    return math.isfinite(input_age) and input_age > reopen_after and since_reopen > wait
+def reopen_input(ages: dict[str, float], since_reopen: float, reopen_after: float, attempts: int) -> str | None:
+    """The input to reopen the Zenoh session for, or None. ``ages``: input -> s since it last came
+    (inf: never yet, which is a start-up, not a lost link).
+
+    An input older than ``reopen_after`` while another one still comes means a link to one sender
+    that Zenoh did not restore: fresh links mend it. With every input silent the threshold is
+    ALL_SILENT_FACTOR times longer. The wait since the last reopen doubles with each attempt that
+    brought nothing back, up to REOPEN_MAX_WAIT, so a sender that is really gone costs a reopen
+    now and then, not a churn."""
+    heard = {name: age for name, age in ages.items() if math.isfinite(age)}
+    silent = [name for name, age in heard.items() if age > reopen_after]
+    if not silent:
+        return None
+    after = reopen_after * (ALL_SILENT_FACTOR if len(silent) == len(heard) else 1.0)
+    if since_reopen <= min(after * 2.0 ** attempts, REOPEN_MAX_WAIT):
+        return None
+    return next((name for name in silent if heard[name] > after), None)

@@ -22,9 +22,9 @@ Faults (issue 6): the head's broadcast late -> dead reckoning for
 ``--shape-grace`` s, then a safe stop that holds or goes limp (``--safe-stop``);
 encoders older than ``--encoder-timeout`` -> safe stop at once. Only the
 highest head epoch seen is obeyed. Realtime: an input once heard and silent
-for ``--reopen-after`` s reopens the Zenoh session (fresh links and
-declarations, for a link Zenoh does not restore), at doubling waits while it
-stays silent. Status changes, epoch changes, a resume after a freeze, a reopen
+for ``--reopen-after`` s while another still comes (three times that with all
+silent) reopens the Zenoh session (fresh links and declarations, for a link
+Zenoh does not restore), at doubling waits while it stays silent. Status changes, epoch changes, a resume after a freeze, a reopen
 and the rejection counts go to the log as ``EVENT`` lines.
 
 Imports no PyBullet and no plotting (tests check sys.modules).
@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, replace
 from deploy.args import add_run_arguments, non_negative, positive
 from head_planner.cpg import NeighborPhase as CoreNeighbor
 from modules import core
-from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, pitch_command_due, reopen_due
+from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, pitch_command_due, reopen_input
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
 from transport import keys
 from transport.inbox import Delivery, Inbox
@@ -143,11 +143,16 @@ class ModuleProcess:
         """Close the session and open a new one: a new session id, so every peer makes fresh links
         and receives our declarations again. Everything the module knows (state, inputs, ages,
         sequence numbers) stays; samples still queued from the old session are dropped."""
-        self.close()
+        try:
+            self.close()
+        except Exception as exc:  # noqa: BLE001 - a session being thrown away must not end the process
+            self.log.warning("reopen: undeclaring on the old session: %s", exc)
         close_session(self.session)
         self.session = None
         self.session = open_raw_session(conf)  # the same endpoints; a ConfigError ends the process
+        overflow = self.inbox.overflow
         self.inbox = Inbox(self.session)
+        self.inbox.overflow = overflow
         self.hw.bind(self.session, self.inbox)
         self._bind(self.session)
         self.reopens += 1
@@ -401,13 +406,12 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
         if feedback:
             last_feedback = now
         if reopen_after:  # an input silent for long: a link Zenoh may never restore (README, Faults)
-            ages = [("encoders", inputs.encoder_age)] + ([("shape", shape_age)] if spec.is_active else [])
-            if all(age <= reopen_after for _, age in ages if math.isfinite(age)):
+            ages = {"encoders": inputs.encoder_age, **({"shape": shape_age} if spec.is_active else {})}
+            if all(age <= reopen_after for age in ages.values() if math.isfinite(age)):
                 reopen_attempts = 0
-            due = next(((what, age) for what, age in ages
-                        if reopen_due(age, now - last_reopen, reopen_after, reopen_attempts)), None)
-            if due is not None:
-                p.reopen(p.conf, *due, now)
+            why = reopen_input(ages, now - last_reopen, reopen_after, reopen_attempts)
+            if why is not None:
+                p.reopen(p.conf, why, ages[why], now)
                 reopen_attempts += 1
                 last_reopen = last_wake = time.monotonic()  # the reopen's own time is no freeze
     p.missed_ticks = timer_acts
@@ -429,8 +433,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--encoder-timeout", type=positive, default=d.encoder_timeout,
                    help=f"encoders older than this (s): safe stop (default {d.encoder_timeout})")
     g.add_argument("--reopen-after", type=non_negative, default=REOPEN_AFTER,
-                   help=f"realtime: an input silent this long (s) reopens the Zenoh session, then at doubling "
-                        f"waits while it stays silent; 0: never (default {REOPEN_AFTER})")
+                   help=f"realtime: an input silent this long (s) while another still comes (3x with all "
+                        f"silent) reopens the Zenoh session, then at doubling waits; 0: never "
+                        f"(default {REOPEN_AFTER})")
     add_run_arguments(ap)
     add_config_arguments(ap, mode_flag="--zenoh-mode")
     return ap

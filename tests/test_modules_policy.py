@@ -3,7 +3,8 @@ import math
 
 from deploy.graph import RunOptions, build_graph, from_json, to_json
 from modules.policy import (
-    PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, Deadlines, hold_angle, module_status, pitch_command_due, reopen_due,
+    ALL_SILENT_FACTOR, PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, Deadlines, hold_angle, module_status,
+    pitch_command_due, reopen_input,
 )
 from modules.sea import SeaParams
 from sim_world.params import RobotParams
@@ -51,10 +52,16 @@ def test_a_pitch_module_sends_a_changed_command_at_once_and_an_unchanged_one_at_
     assert PITCH_COMMAND_PERIOD < 0.25  # inside the world's stale-command limit (sim_world.process)
 
 
-def test_a_session_is_reopened_only_for_an_input_once_heard_and_at_doubling_waits():
-    assert not reopen_due(math.inf, 100.0, 2.0, 0)  # never heard: starting up, not a lost link
-    assert not reopen_due(1.9, 100.0, 2.0, 0)
-    assert reopen_due(2.1, 2.1, 2.0, 0)
-    assert not reopen_due(10.0, 1.0, 2.0, 0)  # just reopened
-    assert not reopen_due(10.0, 7.9, 2.0, 2) and reopen_due(10.0, 8.1, 2.0, 2)  # third try: 8 s after the second
-    assert reopen_due(100.0, REOPEN_MAX_WAIT + 0.1, 2.0, 10)  # the wait stops growing
+def test_a_session_is_reopened_for_a_silent_input_once_heard_at_doubling_waits():
+    fresh = {"encoders": 0.01}
+    assert reopen_input({**fresh, "shape": math.inf}, 100.0, 2.0, 0) is None  # never heard: starting up
+    assert reopen_input({**fresh, "shape": 1.9}, 100.0, 2.0, 0) is None
+    assert reopen_input({**fresh, "shape": 2.1}, 2.1, 2.0, 0) == "shape"  # one sender lost, the other heard
+    assert reopen_input({**fresh, "shape": 10.0}, 1.0, 2.0, 0) is None  # just reopened
+    assert reopen_input({**fresh, "shape": 10.0}, 7.9, 2.0, 2) is None  # third try: 8 s after the second
+    assert reopen_input({**fresh, "shape": 10.0}, 8.1, 2.0, 2) == "shape"
+    assert reopen_input({**fresh, "shape": 100.0}, REOPEN_MAX_WAIT + 0.1, 2.0, 10) == "shape"  # the wait stops growing
+    # every input silent: the module's own link, which Zenoh restores itself; wait longer
+    silent = 2.0 * ALL_SILENT_FACTOR
+    assert reopen_input({"encoders": silent - 0.1, "shape": silent - 0.1}, 100.0, 2.0, 0) is None
+    assert reopen_input({"encoders": silent + 0.1, "shape": silent + 0.2}, 100.0, 2.0, 0) == "encoders"
