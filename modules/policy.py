@@ -91,22 +91,44 @@ def pitch_command_due(command: tuple[str, float], last: tuple[str, float, float]
 REOPEN_MAX_WAIT = 30.0
 #: every input silent: more likely the module's own link, which Zenoh restores by itself
 ALL_SILENT_FACTOR = 3.0
+#: s: an input this old counts as silent for telling the module's own outage from a lost sender
+SILENT_S = 0.25
 
 
-def reopen_input(ages: dict[str, float], since_reopen: float, reopen_after: float, attempts: int) -> str | None:
-    """The input to reopen the Zenoh session for, or None. ``ages``: input -> s since it last came
-    (inf: never yet, which is a start-up, not a lost link).
+@dataclass
+class ReopenWatch:
+    """When to reopen the Zenoh session (realtime modules); ``check`` is given the time.
 
-    An input older than ``reopen_after`` while another one still comes means a link to one sender
-    that Zenoh did not restore: fresh links mend it. With every input silent the threshold is
-    ALL_SILENT_FACTOR times longer. The wait since the last reopen doubles with each attempt that
-    brought nothing back, up to REOPEN_MAX_WAIT, so a sender that is really gone costs a reopen
-    now and then, not a churn."""
-    heard = {name: age for name, age in ages.items() if math.isfinite(age)}
-    silent = [name for name, age in heard.items() if age > reopen_after]
-    if not silent:
-        return None
-    after = reopen_after * (ALL_SILENT_FACTOR if len(silent) == len(heard) else 1.0)
-    if since_reopen <= min(after * 2.0 ** attempts, REOPEN_MAX_WAIT):
-        return None
-    return next((name for name in silent if heard[name] > after), None)
+    An input older than ``after`` while another one still comes is a link to one sender that
+    Zenoh did not restore: a new session brings fresh links and declarations. The time counts
+    from when the module's own outage ended (every input silent, or the process frozen), so
+    Zenoh gets ``after`` to restore what a healed partition or a resume left. With every input
+    silent the threshold is ALL_SILENT_FACTOR times longer. The wait since the last reopen
+    doubles with each one that brought nothing back, up to REOPEN_MAX_WAIT: a sender that is
+    really gone costs a reopen now and then, not a churn.
+    """
+
+    after: float
+    attempts: int = 0
+    last: float = -math.inf  # when the session was last reopened
+    quiet_until: float = -math.inf  # the end of the module's last own outage
+
+    def check(self, ages: dict[str, float], now: float, resumed: bool = False) -> str | None:
+        """The input to reopen for, or None. ``ages``: input -> s since it last came (inf: never
+        yet, a start-up, not a lost link); ``resumed``: the process was just frozen or starved."""
+        heard = {name: age for name, age in ages.items() if math.isfinite(age)}
+        if resumed or (heard and min(heard.values()) > SILENT_S):
+            self.quiet_until = now
+        silent = {name: age for name, age in heard.items() if age > self.after}
+        if not silent:
+            self.attempts = 0
+            return None
+        every = len(silent) == len(heard)
+        after = self.after * (ALL_SILENT_FACTOR if every else 1.0)
+        if now - self.last <= min(after * 2.0 ** self.attempts, REOPEN_MAX_WAIT):
+            return None
+        why = next((name for name, age in silent.items()
+                    if (age if every else min(age, now - self.quiet_until)) > after), None)
+        if why is not None:
+            self.attempts, self.last = self.attempts + 1, now
+        return why

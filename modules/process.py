@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, replace
 from deploy.args import add_run_arguments, non_negative, positive
 from head_planner.cpg import NeighborPhase as CoreNeighbor
 from modules import core
-from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, pitch_command_due, reopen_input
+from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, ReopenWatch, pitch_command_due
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
 from transport import keys
 from transport.inbox import Delivery, Inbox
@@ -352,12 +352,14 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
     used_shape, used_tick, timer_acts = None, None, 0
     pitch_sent = None  # (mode, angle, when) of a pitch module's last command
     reopen_after = getattr(p.args, "reopen_after", 0.0) if p.conf is not None else 0.0
-    last_reopen, reopen_attempts = start, 0
+    watch = ReopenWatch(reopen_after)
+    resumed = False
     while not stop:
         d = p.inbox.get(min(0.1, max(0.0, last_act + fallback - time.monotonic())))
         now = time.monotonic()
         if now - last_wake > RESUME_GAP:  # frozen (SIGSTOP) or starved: what waits in the inbox is old
             log_event(p.log, "resumed", now, index=spec.index, gap=now - last_wake)
+            resumed = True
         last_wake = now
         if d is not None:
             p.dispatch(d, now)
@@ -407,13 +409,11 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
             last_feedback = now
         if reopen_after:  # an input silent for long: a link Zenoh may never restore (README, Faults)
             ages = {"encoders": inputs.encoder_age, **({"shape": shape_age} if spec.is_active else {})}
-            if all(age <= reopen_after for age in ages.values() if math.isfinite(age)):
-                reopen_attempts = 0
-            why = reopen_input(ages, now - last_reopen, reopen_after, reopen_attempts)
+            why = watch.check(ages, now, resumed)
+            resumed = False
             if why is not None:
                 p.reopen(p.conf, why, ages[why], now)
-                reopen_attempts += 1
-                last_reopen = last_wake = time.monotonic()  # the reopen's own time is no freeze
+                last_wake = time.monotonic()  # the reopen's own time is no freeze
     p.missed_ticks = timer_acts
 
 

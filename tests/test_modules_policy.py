@@ -3,8 +3,8 @@ import math
 
 from deploy.graph import RunOptions, build_graph, from_json, to_json
 from modules.policy import (
-    ALL_SILENT_FACTOR, PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, Deadlines, hold_angle, module_status,
-    pitch_command_due, reopen_input,
+    ALL_SILENT_FACTOR, PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, Deadlines, ReopenWatch, hold_angle, module_status,
+    pitch_command_due,
 )
 from modules.sea import SeaParams
 from sim_world.params import RobotParams
@@ -52,16 +52,33 @@ def test_a_pitch_module_sends_a_changed_command_at_once_and_an_unchanged_one_at_
     assert PITCH_COMMAND_PERIOD < 0.25  # inside the world's stale-command limit (sim_world.process)
 
 
-def test_a_session_is_reopened_for_a_silent_input_once_heard_at_doubling_waits():
-    fresh = {"encoders": 0.01}
-    assert reopen_input({**fresh, "shape": math.inf}, 100.0, 2.0, 0) is None  # never heard: starting up
-    assert reopen_input({**fresh, "shape": 1.9}, 100.0, 2.0, 0) is None
-    assert reopen_input({**fresh, "shape": 2.1}, 2.1, 2.0, 0) == "shape"  # one sender lost, the other heard
-    assert reopen_input({**fresh, "shape": 10.0}, 1.0, 2.0, 0) is None  # just reopened
-    assert reopen_input({**fresh, "shape": 10.0}, 7.9, 2.0, 2) is None  # third try: 8 s after the second
-    assert reopen_input({**fresh, "shape": 10.0}, 8.1, 2.0, 2) == "shape"
-    assert reopen_input({**fresh, "shape": 100.0}, REOPEN_MAX_WAIT + 0.1, 2.0, 10) == "shape"  # the wait stops growing
-    # every input silent: the module's own link, which Zenoh restores itself; wait longer
+def test_a_session_is_reopened_for_a_sender_lost_while_another_is_heard_at_doubling_waits():
+    w = ReopenWatch(2.0)
+    assert w.check({"encoders": 0.01, "shape": math.inf}, 100.0) is None  # never heard: starting up
+    assert w.check({"encoders": 0.01, "shape": 1.9}, 101.0) is None
+    assert w.check({"encoders": 0.01, "shape": 2.1}, 101.2) == "shape"  # one sender lost, the other heard
+    assert w.check({"encoders": 0.01, "shape": 5.0}, 104.1) is None  # the second try waits 4 s
+    assert w.check({"encoders": 0.01, "shape": 5.3}, 105.3) == "shape"
+    assert w.check({"encoders": 0.01, "shape": 13.2}, 113.2) is None and w.check(
+        {"encoders": 0.01, "shape": 13.4}, 113.4) == "shape"  # then 8 s
+    for k in range(10):  # the wait stops growing
+        w.check({"encoders": 0.01, "shape": 50.0 + 40 * k}, 150.0 + 40 * k)
+    assert w.check({"encoders": 0.01, "shape": 500.0}, 600.0 + REOPEN_MAX_WAIT) == "shape"
+    assert w.check({"encoders": 0.01, "shape": 0.01}, 700.0) is None and w.attempts == 0  # back: reset
+
+
+def test_after_its_own_outage_a_module_gives_zenoh_time_before_reopening():
+    # a healed partition: everything silent until 10 s, then the encoders come back before the head
+    w = ReopenWatch(2.0)
+    assert w.check({"encoders": 3.0, "shape": 3.0}, 10.0) is None
+    assert w.check({"encoders": 0.01, "shape": 3.5}, 10.5) is None  # 0.5 s since the outage ended
+    assert w.check({"encoders": 0.01, "shape": 5.1}, 12.1) == "shape"  # 2.1 s: Zenoh did not restore it
+    # resumed after a freeze, with a fresh encoder frame already drained but no broadcast yet
+    w = ReopenWatch(2.0)
+    assert w.check({"encoders": 0.01, "shape": 2.05}, 20.0, resumed=True) is None
+    assert w.check({"encoders": 0.01, "shape": 3.0}, 21.0) is None
+    # every input silent: the module's own link, which Zenoh restores itself; a longer wait
+    w = ReopenWatch(2.0)
     silent = 2.0 * ALL_SILENT_FACTOR
-    assert reopen_input({"encoders": silent - 0.1, "shape": silent - 0.1}, 100.0, 2.0, 0) is None
-    assert reopen_input({"encoders": silent + 0.1, "shape": silent + 0.2}, 100.0, 2.0, 0) == "encoders"
+    assert w.check({"encoders": silent - 0.1, "shape": silent - 0.1}, 30.0) is None
+    assert w.check({"encoders": silent + 0.1, "shape": silent + 0.2}, 30.2) == "encoders"
