@@ -91,33 +91,28 @@ def pitch_command_due(command: tuple[str, float], last: tuple[str, float, float]
 REOPEN_MAX_WAIT = 30.0
 #: every input silent: more likely the module's own link, which Zenoh restores by itself
 ALL_SILENT_FACTOR = 3.0
-#: s: an input this old counts as silent for telling the module's own outage from a lost sender
-SILENT_S = 0.25
-
-
 @dataclass
 class ReopenWatch:
     """When to reopen the Zenoh session (realtime modules); ``check`` is given the time.
 
     An input older than ``after`` while another one still comes is a link to one sender that
-    Zenoh did not restore: a new session brings fresh links and declarations. The time counts
-    from when the module's own outage ended (every input silent, or the process frozen), so
-    Zenoh gets ``after`` to restore what a healed partition or a resume left. With every input
-    silent the threshold is ALL_SILENT_FACTOR times longer. The wait since the last reopen
-    doubles with each one that brought nothing back, up to REOPEN_MAX_WAIT: a sender that is
-    really gone costs a reopen now and then, not a churn.
+    Zenoh did not restore: a new session brings fresh links and declarations. After the process
+    was frozen the time counts from its resume, so Zenoh gets ``after`` to restore what the
+    freeze left. With every input silent the threshold is ALL_SILENT_FACTOR times longer. The
+    wait since the last reopen doubles with each one that brought nothing back, up to
+    REOPEN_MAX_WAIT: a sender that is really gone costs a reopen now and then, not a churn.
     """
 
     after: float
     attempts: int = 0
     last: float = -math.inf  # when the session was last reopened
-    quiet_until: float = -math.inf  # the end of the module's last own outage
+    quiet_until: float = -math.inf  # the last resume of the process
 
     def check(self, ages: dict[str, float], now: float, resumed: bool = False) -> str | None:
         """The input to reopen for, or None. ``ages``: input -> s since it last came (inf: never
         yet, a start-up, not a lost link); ``resumed``: the process was just frozen or starved."""
         heard = {name: age for name, age in ages.items() if math.isfinite(age)}
-        if resumed or (heard and min(heard.values()) > SILENT_S):
+        if resumed:
             self.quiet_until = now
         silent = {name: age for name, age in heard.items() if age > self.after}
         if not silent:

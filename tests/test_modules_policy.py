@@ -67,16 +67,12 @@ def test_a_session_is_reopened_for_a_sender_lost_while_another_is_heard_at_doubl
     assert w.check({"encoders": 0.01, "shape": 0.01}, 700.0) is None and w.attempts == 0  # back: reset
 
 
-def test_after_its_own_outage_a_module_gives_zenoh_time_before_reopening():
-    # a healed partition: everything silent until 10 s, then the encoders come back before the head
-    w = ReopenWatch(2.0)
-    assert w.check({"encoders": 3.0, "shape": 3.0}, 10.0) is None
-    assert w.check({"encoders": 0.01, "shape": 3.5}, 10.5) is None  # 0.5 s since the outage ended
-    assert w.check({"encoders": 0.01, "shape": 5.1}, 12.1) == "shape"  # 2.1 s: Zenoh did not restore it
+def test_after_a_freeze_or_with_every_input_silent_a_module_gives_zenoh_time():
     # resumed after a freeze, with a fresh encoder frame already drained but no broadcast yet
     w = ReopenWatch(2.0)
     assert w.check({"encoders": 0.01, "shape": 2.05}, 20.0, resumed=True) is None
     assert w.check({"encoders": 0.01, "shape": 3.0}, 21.0) is None
+    assert w.check({"encoders": 0.01, "shape": 4.1}, 22.1) == "shape"  # 2.1 s on: Zenoh did not restore it
     # every input silent: the module's own link, which Zenoh restores itself; a longer wait
     w = ReopenWatch(2.0)
     silent = 2.0 * ALL_SILENT_FACTOR
