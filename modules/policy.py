@@ -9,7 +9,7 @@ the joint follows the environment), as the deployment chooses (``STOP_MODES``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 OK, DEAD_RECKONING, SAFE_STOP, STALE_ENCODERS, STARTING = (
     "ok", "dead_reckoning", "safe_stop", "stale_encoders", "starting")
@@ -87,43 +87,49 @@ def pitch_command_due(command: tuple[str, float], last: tuple[str, float, float]
     return last is None or command != last[:2] or now - last[2] >= period
 
 
-#: s: the longest wait between session reopens while the inputs stay silent
+#: s: the longest wait between session reopens while an input stays silent
 REOPEN_MAX_WAIT = 30.0
-#: every input silent: more likely the module's own link, which Zenoh restores by itself
-ALL_SILENT_FACTOR = 3.0
+#: s: an input at most this old counts as steadily heard
+STEADY_AGE = 0.1
+#: s: how long every other input must have been steadily heard before a reopen
+STEADY_FOR = 1.0
+
+
 @dataclass
 class ReopenWatch:
     """When to reopen the Zenoh session (realtime modules); ``check`` is given the time.
 
-    An input older than ``after`` while another one still comes is a link to one sender that
-    Zenoh did not restore: a new session brings fresh links and declarations. After the process
-    was frozen the time counts from its resume, so Zenoh gets ``after`` to restore what the
-    freeze left. With every input silent the threshold is ALL_SILENT_FACTOR times longer. The
-    wait since the last reopen doubles with each one that brought nothing back, up to
-    REOPEN_MAX_WAIT: a sender that is really gone costs a reopen now and then, not a churn.
+    One input older than ``after`` while every other one has come steadily (no gap over
+    STEADY_AGE) for STEADY_FOR is a link to one sender that Zenoh did not restore: a new session
+    brings fresh links and declarations. Nothing else reopens: not every input silent (the
+    module's own link, which Zenoh's connect retries restore), not a lossy link (a close there
+    blocks about 10 s, eclipse-zenoh/zenoh#2675), not the moments after a freeze. The wait since
+    the last reopen doubles with each one that brought nothing back, up to REOPEN_MAX_WAIT: a
+    sender that is really gone costs a reopen now and then, not a churn.
     """
 
     after: float
     attempts: int = 0
     last: float = -math.inf  # when the session was last reopened
-    quiet_until: float = -math.inf  # the last resume of the process
+    steady_since: dict = field(default_factory=dict)  # input -> since when it has come steadily
 
     def check(self, ages: dict[str, float], now: float, resumed: bool = False) -> str | None:
         """The input to reopen for, or None. ``ages``: input -> s since it last came (inf: never
         yet, a start-up, not a lost link); ``resumed``: the process was just frozen or starved."""
         heard = {name: age for name, age in ages.items() if math.isfinite(age)}
-        if resumed:
-            self.quiet_until = now
-        silent = {name: age for name, age in heard.items() if age > self.after}
+        for name, age in heard.items():
+            if resumed or age > STEADY_AGE:
+                self.steady_since.pop(name, None)
+            else:
+                self.steady_since.setdefault(name, now)
+        silent = [name for name, age in heard.items() if age > self.after]
         if not silent:
             self.attempts = 0
             return None
-        every = len(silent) == len(heard)
-        after = self.after * (ALL_SILENT_FACTOR if every else 1.0)
-        if now - self.last <= min(after * 2.0 ** self.attempts, REOPEN_MAX_WAIT):
+        others = [name for name in heard if name not in silent]
+        if not others or any(now - self.steady_since.get(name, now) < STEADY_FOR for name in others):
             return None
-        why = next((name for name, age in silent.items()
-                    if (age if every else min(age, now - self.quiet_until)) > after), None)
-        if why is not None:
-            self.attempts, self.last = self.attempts + 1, now
-        return why
+        if now - self.last <= min(self.after * 2.0 ** self.attempts, REOPEN_MAX_WAIT):
+            return None
+        self.attempts, self.last = self.attempts + 1, now
+        return silent[0]

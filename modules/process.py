@@ -57,6 +57,7 @@ from transport.session import ConfigError, Decoder, add_config_arguments, close_
 SHAPE, NEIGHBOR = "shape", "neighbor"
 RESUME_GAP = 0.25  # s: a realtime loop tick this late means the process was frozen or starved
 REOPEN_AFTER = 2.0  # s: twice the link lease; Zenoh restores a link that comes back in 0.1-0.4 s
+REOPEN_OPEN_TIMEOUT = 15.0  # s a reopen keeps trying to open its session
 _KEEP_TICKS = 8
 
 
@@ -139,7 +140,7 @@ class ModuleProcess:
                     self.inbox.subscribe(keys.module_neighbor(robot, m), NEIGHBOR)
         self.token = declare_alive(session, robot, "module", spec.index)  # after the subscriptions
 
-    def reopen(self, conf, why: str, age: float, now: float) -> None:
+    def reopen(self, conf, why: str, age: float, now: float, stop=None) -> None:
         """Close the session and open a new one: a new session id, so every peer makes fresh links
         and receives our declarations again. Everything the module knows (state, inputs, ages,
         sequence numbers) stays; samples still queued from the old session are dropped."""
@@ -149,7 +150,17 @@ class ModuleProcess:
             self.log.warning("reopen: undeclaring on the old session: %s", exc)
         close_session(self.session)
         self.session = None
-        self.session = open_raw_session(conf)  # the same endpoints; a ConfigError ends the process
+        # the same endpoints: an old session whose close timed out (a lossy link) may hold the
+        # listen port a while; after REOPEN_OPEN_TIMEOUT the ConfigError ends the process
+        deadline = time.monotonic() + REOPEN_OPEN_TIMEOUT
+        while self.session is None:
+            try:
+                self.session = open_raw_session(conf)
+            except ConfigError as err:
+                if stop or time.monotonic() > deadline:
+                    raise
+                self.log.warning("reopen: %s; trying again", err)
+                time.sleep(0.25)
         overflow = self.inbox.overflow
         self.inbox = Inbox(self.session)
         self.inbox.overflow = overflow
@@ -412,7 +423,7 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
             why = watch.check(ages, now, resumed)
             resumed = False
             if why is not None:
-                p.reopen(p.conf, why, ages[why], now)
+                p.reopen(p.conf, why, ages[why], now, stop)
                 last_wake = time.monotonic()  # the reopen's own time is no freeze
     p.missed_ticks = timer_acts
 

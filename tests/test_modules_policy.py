@@ -3,7 +3,7 @@ import math
 
 from deploy.graph import RunOptions, build_graph, from_json, to_json
 from modules.policy import (
-    ALL_SILENT_FACTOR, PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, Deadlines, ReopenWatch, hold_angle, module_status,
+    PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, STEADY_FOR, Deadlines, ReopenWatch, hold_angle, module_status,
     pitch_command_due,
 )
 from modules.sea import SeaParams
@@ -52,29 +52,29 @@ def test_a_pitch_module_sends_a_changed_command_at_once_and_an_unchanged_one_at_
     assert PITCH_COMMAND_PERIOD < 0.25  # inside the world's stale-command limit (sim_world.process)
 
 
-def test_a_session_is_reopened_for_a_sender_lost_while_another_is_heard_at_doubling_waits():
+def test_a_session_is_reopened_for_a_sender_lost_while_another_is_heard_steadily():
     w = ReopenWatch(2.0)
     assert w.check({"encoders": 0.01, "shape": math.inf}, 100.0) is None  # never heard: starting up
-    assert w.check({"encoders": 0.01, "shape": 1.9}, 101.0) is None
-    assert w.check({"encoders": 0.01, "shape": 2.1}, 101.2) == "shape"  # one sender lost, the other heard
-    assert w.check({"encoders": 0.01, "shape": 5.0}, 104.1) is None  # the second try waits 4 s
-    assert w.check({"encoders": 0.01, "shape": 5.3}, 105.3) == "shape"
-    assert w.check({"encoders": 0.01, "shape": 13.2}, 113.2) is None and w.check(
-        {"encoders": 0.01, "shape": 13.4}, 113.4) == "shape"  # then 8 s
-    for k in range(10):  # the wait stops growing
+    assert w.check({"encoders": 0.01, "shape": 1.9}, 100.5) is None
+    assert w.check({"encoders": 0.01, "shape": 2.1}, 100.9) is None  # encoders steady only 0.9 s
+    assert w.check({"encoders": 0.01, "shape": 2.3}, 101.1) == "shape"  # one sender lost, the other steady
+    assert w.check({"encoders": 0.01, "shape": 5.0}, 104.0) is None  # the second try waits 4 s
+    assert w.check({"encoders": 0.01, "shape": 5.2}, 105.2) == "shape"
+    for k in range(10):  # then 8, 16, 30, 30 ... s
         w.check({"encoders": 0.01, "shape": 50.0 + 40 * k}, 150.0 + 40 * k)
     assert w.check({"encoders": 0.01, "shape": 500.0}, 600.0 + REOPEN_MAX_WAIT) == "shape"
     assert w.check({"encoders": 0.01, "shape": 0.01}, 700.0) is None and w.attempts == 0  # back: reset
 
 
-def test_after_a_freeze_or_with_every_input_silent_a_module_gives_zenoh_time():
-    # resumed after a freeze, with a fresh encoder frame already drained but no broadcast yet
+def test_no_reopen_on_a_lossy_link_after_a_freeze_or_with_every_input_silent():
     w = ReopenWatch(2.0)
-    assert w.check({"encoders": 0.01, "shape": 2.05}, 20.0, resumed=True) is None
-    assert w.check({"encoders": 0.01, "shape": 3.0}, 21.0) is None
-    assert w.check({"encoders": 0.01, "shape": 4.1}, 22.1) == "shape"  # 2.1 s on: Zenoh did not restore it
-    # every input silent: the module's own link, which Zenoh restores itself; a longer wait
+    for k in range(40):  # encoders with a 0.15 s gap now and then (a retransmission), the head silent
+        assert w.check({"encoders": 0.15 if k % 8 == 0 else 0.01, "shape": 3.0 + 0.1 * k}, 10.0 + 0.1 * k) is None
     w = ReopenWatch(2.0)
-    silent = 2.0 * ALL_SILENT_FACTOR
-    assert w.check({"encoders": silent - 0.1, "shape": silent - 0.1}, 30.0) is None
-    assert w.check({"encoders": silent + 0.1, "shape": silent + 0.2}, 30.2) == "encoders"
+    w.check({"encoders": 0.01, "shape": 2.5}, 20.0)
+    assert w.check({"encoders": 0.01, "shape": 3.0}, 20.5, resumed=True) is None  # frozen: steady from here
+    assert w.check({"encoders": 0.01, "shape": 3.9}, 21.4) is None
+    assert w.check({"encoders": 0.01, "shape": 4.6}, 22.1) is None and w.check(
+        {"encoders": 0.01, "shape": 4.7}, 22.6) == "shape"
+    w = ReopenWatch(2.0)  # every input silent: the module's own link, Zenoh's to restore
+    assert all(w.check({"encoders": 3.0 + k, "shape": 3.0 + k}, 30.0 + k) is None for k in range(60))
