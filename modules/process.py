@@ -22,10 +22,10 @@ Faults (issue 6): the head's broadcast late -> dead reckoning for
 ``--shape-grace`` s, then a safe stop that holds or goes limp (``--safe-stop``);
 encoders older than ``--encoder-timeout`` -> safe stop at once. Only the
 highest head epoch seen is obeyed. Realtime: an input once heard and silent
-for ``--reopen-after`` s while another still comes (three times that with all
-silent) reopens the Zenoh session (fresh links and declarations, for a link
-Zenoh does not restore), at doubling waits while it stays silent. Status changes, epoch changes, a resume after a freeze, a reopen
-and the rejection counts go to the log as ``EVENT`` lines.
+for ``--reopen-after`` s while the other comes steadily reopens the Zenoh
+session (fresh links and declarations, for a link Zenoh does not restore;
+modules.policy.ReopenWatch). Status changes, epoch changes, a resume after a
+freeze, a reopen and the rejection counts go to the log as ``EVENT`` lines.
 
 Imports no PyBullet and no plotting (tests check sys.modules).
 """
@@ -444,9 +444,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--encoder-timeout", type=positive, default=d.encoder_timeout,
                    help=f"encoders older than this (s): safe stop (default {d.encoder_timeout})")
     g.add_argument("--reopen-after", type=non_negative, default=REOPEN_AFTER,
-                   help=f"realtime: an input silent this long (s) while another still comes (3x with all "
-                        f"silent) reopens the Zenoh session, then at doubling waits; 0: never "
-                        f"(default {REOPEN_AFTER})")
+                   help=f"realtime: an input silent this long (s) while the other comes steadily reopens the "
+                        f"Zenoh session, then at doubling waits; 0: never (default {REOPEN_AFTER})")
     add_run_arguments(ap)
     add_config_arguments(ap, mode_flag="--zenoh-mode")
     return ap
