@@ -138,9 +138,8 @@ SCENARIOS = {s.name: s for s in (
        transport="udp"),
 )}
 DEFAULT_SET = ("baseline", "module-kill-restart", "module-freeze", "module-partition", "module-head-cut", "loss-10",
-               "loss-30",
-               "head-kill-standby", "head-kill-alone", "head-partition", "world-kill", "flood", "head-bandwidth",
-               "module-kill-restart-udp", "head-kill-standby-udp", "loss-10-udp")
+               "loss-30", "head-kill-standby", "head-kill-alone", "head-partition", "world-kill", "flood",
+               "head-bandwidth", "module-kill-restart-udp", "head-kill-standby-udp", "loss-10-udp")
 
 
 # -- processes on lab hosts ---------------------------------------------------------------------

@@ -140,7 +140,7 @@ class ModuleProcess:
                     self.inbox.subscribe(keys.module_neighbor(robot, m), NEIGHBOR)
         self.token = declare_alive(session, robot, "module", spec.index)  # after the subscriptions
 
-    def reopen(self, conf, why: str, age: float, now: float, stop=None) -> None:
+    def reopen(self, why: str, age: float, now: float, stop=None) -> None:
         """Close the session and open a new one: a new session id, so every peer makes fresh links
         and receives our declarations again. Everything the module knows (state, inputs, ages,
         sequence numbers) stays; samples still queued from the old session are dropped."""
@@ -155,7 +155,7 @@ class ModuleProcess:
         deadline = time.monotonic() + REOPEN_OPEN_TIMEOUT
         while self.session is None:
             try:
-                self.session = open_raw_session(conf)
+                self.session = open_raw_session(self.conf)
             except ConfigError as err:
                 if stop or time.monotonic() > deadline:
                     raise
@@ -423,7 +423,7 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
             why = watch.check(ages, now, resumed)
             resumed = False
             if why is not None:
-                p.reopen(p.conf, why, ages[why], now, stop)
+                p.reopen(why, ages[why], now, stop)
                 last_wake = time.monotonic()  # the reopen's own time is no freeze
     p.missed_ticks = timer_acts
 

@@ -37,7 +37,7 @@ def test_a_module_cut_off_from_the_head_alone_rejoins_after_the_cut(tmp_path):
     row = run(tmp_path, "cut", Fault("cut", 2.0, 2.0, target=2), duration=7.0)
     cut = fault(row, "cut")
     assert cut["detection_ms"] is not None and cut["detection_ms"] <= 250, cut
-    assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut  # measured 0.8-0.9 s
+    assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut  # measured 1.4-1.5 s
     assert not set(row["modules_safe_stopped"]) - {2}, row
 
 
@@ -54,7 +54,7 @@ def test_module_killed_frozen_partitioned_is_dropped_and_rejoins(tmp_path):
     assert kill["recovery_ms"] is not None and kill["recovery_ms"] <= 2500, kill
     assert freeze["recovery_ms"] is not None and freeze["recovery_ms"] <= 2500, freeze
     # after a partition longer than the lease Zenoh's links usually come back in 0.1-0.4 s; when they
-    # do not, the module reopens its session once the head has been silent for 2 s (README, Faults)
+    # do not, the module reopens its session once one input has been silent for 2 s (README, Faults)
     assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut
     # the resumed module acted on fresh data only: no position command from old encoders reached the world
     assert freeze["resumed_logged"]

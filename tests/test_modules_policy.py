@@ -3,7 +3,7 @@ import math
 
 from deploy.graph import RunOptions, build_graph, from_json, to_json
 from modules.policy import (
-    PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, STEADY_FOR, Deadlines, ReopenWatch, hold_angle, module_status,
+    PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, Deadlines, ReopenWatch, hold_angle, module_status,
     pitch_command_due,
 )
 from modules.sea import SeaParams
