@@ -92,7 +92,9 @@ REOPEN_MAX_WAIT = 30.0
 #: s: an input at most this old counts as steadily heard
 STEADY_AGE = 0.1
 #: s: how long every other input must have been steadily heard before a reopen
-STEADY_FOR = 1.0
+STEADY_FOR = 0.5
+#: s: how long a silent input must come steadily to count as back (not a closing link's backlog)
+RETURN_FOR = 0.2
 
 
 @dataclass
@@ -105,13 +107,17 @@ class ReopenWatch:
     module's own link, which Zenoh's connect retries restore), not a lossy link (a close there
     blocks about 10 s, eclipse-zenoh/zenoh#2675), not the moments after a freeze. The wait since
     the last reopen doubles with each one that brought nothing back, up to REOPEN_MAX_WAIT: a
-    sender that is really gone costs a reopen now and then, not a churn.
+    sender that is really gone costs a reopen now and then, not a churn. An input silent for
+    more than ``after`` / 2 (the link lease) is back once it has come steadily for RETURN_FOR:
+    a link whose lease runs out just after a cut ends delivers its backlog at once and then
+    closes (README, Faults), and that does not restart the silence.
     """
 
     after: float
     attempts: int = 0
     last: float = -math.inf  # when the session was last reopened
     steady_since: dict = field(default_factory=dict)  # input -> since when it has come steadily
+    silent_since: dict = field(default_factory=dict)  # input -> its last arrival before a gap
 
     def check(self, ages: dict[str, float], now: float, resumed: bool = False) -> str | None:
         """The input to reopen for, or None. ``ages``: input -> s since it last came (inf: never
@@ -122,11 +128,21 @@ class ReopenWatch:
                 self.steady_since.pop(name, None)
             else:
                 self.steady_since.setdefault(name, now)
-        silent = [name for name, age in heard.items() if age > self.after]
-        if not silent:
+            if resumed:  # the process itself was away: the ages alone tell
+                self.silent_since.pop(name, None)
+            elif age > STEADY_AGE:
+                self.silent_since.setdefault(name, now - age)
+            elif name in self.silent_since and (now - age - self.silent_since[name] < self.after / 2.0
+                                                or now - self.steady_since.get(name, now) >= RETURN_FOR):
+                self.silent_since.pop(name)  # back: a gap shorter than the lease closed no link
+        lost = [name for name, age in heard.items() if now - self.silent_since.get(name, now - age) > self.after]
+        if not lost:
             self.attempts = 0
             return None
-        others = [name for name in heard if name not in silent]
+        silent = [name for name in lost if heard[name] > STEADY_AGE]  # not while one is coming back
+        if not silent:
+            return None
+        others = [name for name in heard if name not in lost]
         if not others or any(now - self.steady_since.get(name, now) < STEADY_FOR for name in others):
             return None
         if now - self.last <= min(self.after * 2.0 ** self.attempts, REOPEN_MAX_WAIT):

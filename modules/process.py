@@ -157,7 +157,10 @@ class ModuleProcess:
             try:
                 self.session = open_raw_session(self.conf)
             except ConfigError as err:
-                if stop or time.monotonic() > deadline:
+                if stop:  # told to stop meanwhile: a clean stop with no session (close skips it)
+                    self.log.warning("reopen: %s; stopping", err)
+                    return
+                if time.monotonic() > deadline:
                     raise
                 self.log.warning("reopen: %s; trying again", err)
                 time.sleep(0.25)

@@ -3,7 +3,7 @@ import math
 
 from deploy.graph import RunOptions, build_graph, from_json, to_json
 from modules.policy import (
-    PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, Deadlines, ReopenWatch, hold_angle, module_status,
+    PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, RETURN_FOR, STEADY_FOR, Deadlines, ReopenWatch, hold_angle, module_status,
     pitch_command_due,
 )
 from modules.sea import SeaParams
@@ -53,28 +53,49 @@ def test_a_pitch_module_sends_a_changed_command_at_once_and_an_unchanged_one_at_
 
 
 def test_a_session_is_reopened_for_a_sender_lost_while_another_is_heard_steadily():
-    w = ReopenWatch(2.0)
+    assert STEADY_FOR == 0.5 and RETURN_FOR == 0.2  # the times below
+    w = ReopenWatch(2.0)  # the head last heard at 98.0
     assert w.check({"encoders": 0.01, "shape": math.inf}, 100.0) is None  # never heard: starting up
-    assert w.check({"encoders": 0.01, "shape": 1.9}, 100.5) is None
-    assert w.check({"encoders": 0.01, "shape": 2.1}, 100.9) is None  # encoders steady only 0.9 s
-    assert w.check({"encoders": 0.01, "shape": 2.3}, 101.1) == "shape"  # one sender lost, the other steady
-    assert w.check({"encoders": 0.01, "shape": 5.0}, 104.0) is None  # the second try waits 4 s
-    assert w.check({"encoders": 0.01, "shape": 5.2}, 105.2) == "shape"
+    assert w.check({"encoders": 0.01, "shape": 2.3}, 100.3) is None  # encoders steady only 0.3 s
+    assert w.check({"encoders": 0.01, "shape": 2.6}, 100.6) == "shape"  # one sender lost, the other steady
+    assert w.check({"encoders": 0.01, "shape": 5.5}, 103.5) is None  # the second try waits 4 s
+    assert w.check({"encoders": 0.01, "shape": 6.7}, 104.7) == "shape"
     for k in range(10):  # then 8, 16, 30, 30 ... s
-        w.check({"encoders": 0.01, "shape": 50.0 + 40 * k}, 150.0 + 40 * k)
-    assert w.check({"encoders": 0.01, "shape": 500.0}, 600.0 + REOPEN_MAX_WAIT) == "shape"
-    assert w.check({"encoders": 0.01, "shape": 0.01}, 700.0) is None and w.attempts == 0  # back: reset
+        w.check({"encoders": 0.01, "shape": 52.0 + 40 * k}, 150.0 + 40 * k)
+    assert w.check({"encoders": 0.01, "shape": 532.0}, 600.0 + REOPEN_MAX_WAIT) == "shape"
+    assert w.check({"encoders": 0.01, "shape": 0.01}, 700.0) is None and w.attempts > 0  # coming back
+    assert w.check({"encoders": 0.01, "shape": 0.01}, 700.25) is None and w.attempts == 0  # back: reset
 
 
 def test_no_reopen_on_a_lossy_link_after_a_freeze_or_with_every_input_silent():
     w = ReopenWatch(2.0)
     for k in range(40):  # encoders with a 0.15 s gap now and then (a retransmission), the head silent
-        assert w.check({"encoders": 0.15 if k % 8 == 0 else 0.01, "shape": 3.0 + 0.1 * k}, 10.0 + 0.1 * k) is None
+        assert w.check({"encoders": 0.15 if k % 4 == 0 else 0.01, "shape": 3.0 + 0.1 * k}, 10.0 + 0.1 * k) is None
+    w = ReopenWatch(2.0)
+    for k in range(80):  # the head steady, encoders back for one sample after each 0.3 s gap: lossy, not lost
+        assert w.check({"encoders": 0.01 if k % 4 == 0 else 0.1 * (k % 4), "shape": 0.01}, 10.0 + 0.1 * k) is None
     w = ReopenWatch(2.0)
     w.check({"encoders": 0.01, "shape": 2.5}, 20.0)
     assert w.check({"encoders": 0.01, "shape": 3.0}, 20.5, resumed=True) is None  # frozen: steady from here
     assert w.check({"encoders": 0.01, "shape": 3.9}, 21.4) is None
-    assert w.check({"encoders": 0.01, "shape": 4.6}, 22.1) is None and w.check(
-        {"encoders": 0.01, "shape": 4.7}, 22.6) == "shape"
+    assert w.check({"encoders": 0.01, "shape": 4.3}, 21.8) is None and w.check(
+        {"encoders": 0.01, "shape": 4.5}, 22.0) == "shape"
     w = ReopenWatch(2.0)  # every input silent: the module's own link, Zenoh's to restore
     assert all(w.check({"encoders": 3.0 + k, "shape": 3.0 + k}, 30.0 + k) is None for k in range(60))
+
+
+def test_a_backlog_burst_from_a_closing_link_does_not_restart_the_silence():
+    # the head's lease runs out only after the cut ends: its queued broadcasts arrive at once, then
+    # nothing (tests/test_faults_scenarios.py, the cut); the silence still counts from 10.0
+    w = ReopenWatch(2.0)
+    assert w.check({"encoders": 0.01, "shape": 0.01}, 10.0) is None
+    assert w.check({"encoders": 0.01, "shape": 1.0}, 11.0) is None
+    assert w.check({"encoders": 0.01, "shape": 0.002}, 12.4) is None  # the burst
+    assert w.check({"encoders": 0.01, "shape": 0.05}, 12.45) is None  # fresh: maybe coming back
+    assert w.check({"encoders": 0.01, "shape": 0.2}, 12.6) == "shape"  # 2.6 s since the link went
+    w = ReopenWatch(2.0)  # a real return: steady for RETURN_FOR, then the silence starts afresh
+    w.check({"encoders": 0.01, "shape": 0.01}, 10.0)
+    w.check({"encoders": 0.01, "shape": 1.5}, 11.5)
+    for k in range(4):
+        assert w.check({"encoders": 0.01, "shape": 0.01}, 11.6 + 0.1 * k) is None
+    assert w.check({"encoders": 0.01, "shape": 1.5}, 13.4) is None  # 1.5 s silent since 11.9
