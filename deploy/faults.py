@@ -491,6 +491,17 @@ def status_at(events: list, t: float) -> str | None:
     return status
 
 
+#: the statuses of a module that is in the gait: its encoders fresh, the broadcast fresh or dead-reckoned
+WORKING = ("ok", "dead_reckoning")
+
+
+def working_from(events: list, t: float) -> float | None:
+    """The first time from ``t`` on at which a module's status is a WORKING one (None: never)."""
+    if status_at(events, t) in WORKING:
+        return t
+    return next((e["t"] for e in events if e["event"] == "status" and e["t"] >= t and e["status"] in WORKING), None)
+
+
 def _dropped_at(ev: dict, heads: list, index: int, t: float) -> bool:
     """Whether, at time ``t``, the heads' last word on module ``index`` was that it was dropped."""
     last = None
@@ -594,7 +605,11 @@ def analyse_fault(f: dict, out: dict, active: list, modules: dict) -> dict:
                 back = tok and tok["t"]
                 res["restart_to_token_ms"] = _ms(back, end)
             rejoin = head_event("module_rejoined", back or 0, index=target)
-            res["recovery_ms"] = _ms(rejoin and rejoin["t"], back)
+            res["readmitted_ms"] = _ms(rejoin and rejoin["t"], back)  # the head takes its torque again
+            # back to normal: readmitted, and the module itself working again (a module whose encoders
+            # are still stale sends feedback, and the head readmits it, before it is in the gait)
+            working = rejoin and working_from(modules.get(target, []), rejoin["t"])
+            res["recovery_ms"] = _ms(working, back)
             if kind == "kill_restart":
                 res["restart_to_rejoin_ms"] = _ms(rejoin and rejoin["t"], end)
             if kind == "freeze":

@@ -125,6 +125,27 @@ def test_a_module_dropped_before_its_kill_is_detected_by_its_token():
     assert abs(res["detection_ms"] - 24.0) < 1e-9
 
 
+def test_a_partitioned_module_has_recovered_once_readmitted_and_working_again():
+    # after the partition the head readmits module 2 at 5.1 s, but its encoders stay stale (the
+    # world's link to it did not come back) until its session reopen: back to normal at 5.9 s
+    from deploy.faults import analyse_fault
+
+    head = [{"event": "module_dropped", "index": 2, "reason": "age", "t": 3.05},
+            {"event": "module_rejoined", "index": 2, "t": 5.1}]
+    m2 = [{"event": "status", "status": status, "t": t} for status, t in (
+        ("ok", 0.1), ("stale_encoders", 3.04), ("safe_stop", 5.3), ("stale_encoders", 5.5), ("ok", 5.9))]
+    out = {"scenario": {"standby": False}, "events": {"head": head, "m2": m2},
+           "record": [{"t": 3.0, "action": "link_down", "target": "m2"},
+                      {"t": 5.0, "action": "link_up", "target": "m2"}]}
+    res = analyse_fault({"kind": "partition", "target": 2}, out, [0, 2, 4], {2: m2})
+    assert abs(res["detection_ms"] - 50.0) < 1e-6
+    assert abs(res["readmitted_ms"] - 100.0) < 1e-6 and abs(res["recovery_ms"] - 900.0) < 1e-6, res
+    m2[-1]["status"] = "stale_encoders"  # never working again: not recovered
+    assert analyse_fault({"kind": "partition", "target": 2}, out, [0, 2, 4], {2: m2})["recovery_ms"] is None
+    m2[1:] = []  # working all along (a fault it rode through): recovered when readmitted
+    assert abs(analyse_fault({"kind": "partition", "target": 2}, out, [0, 2, 4], {2: m2})["recovery_ms"] - 100.0) < 1e-6
+
+
 def test_the_table_tells_a_blow_up_stop_from_a_jam():
     from deploy.faults import table
 

@@ -12,6 +12,7 @@ import json, logging, socket, sys, time
 import modules.process as mp
 from modules import core
 from modules.policy import Deadlines
+from transport import keys
 from transport.runtime import StopFlag
 from transport.session import ConfigError, close_session, config_from_args, open_raw_session
 
@@ -30,14 +31,22 @@ def wait_tokens(want):
     while time.monotonic() < deadline and len(tokens()) != want:
         time.sleep(0.1)
     return tokens()
+def shape_reaches(p):  # a broadcast from the observer arrives in the module's inbox
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        observer.put(keys.head_shape("reopen"), b"not a ShapeState")
+        d = p.inbox.get(0.1)
+        if d is not None:
+            return d.tag
+    return None
 spec = core.make_spec(2, 18, args.controller, args.overrides, args.initial_phase, args.rate,
                       deadlines=Deadlines(), stop_mode="hold")
 log = logging.getLogger("reopen-test")
 out = {}
 p = mp.ModuleProcess(open_raw_session(conf_free), spec, "reopen", args, log, conf_free)
-out["before"] = wait_tokens(1)
+out["before"] = [wait_tokens(1), shape_reaches(p)]
 p.reopen("shape", 2.5, 1.0)  # the port is free again: a new session with everything declared again
-out["reopened"] = [p.reopens, p.session is not None, wait_tokens(1)]
+out["reopened"] = [p.reopens, p.session is not None, wait_tokens(1), shape_reaches(p)]
 p.close(); close_session(p.session)
 mp.REOPEN_OPEN_TIMEOUT = 0.6
 p = mp.ModuleProcess(open_raw_session(conf_free), spec, "reopen", args, log, conf_held)
@@ -72,8 +81,9 @@ def test_a_reopen_redeclares_retries_a_held_port_then_errors_and_stops_cleanly_w
                              cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout.strip().splitlines()[-1])
-    assert len(out["before"]) == 1 and "module" in out["before"][0], out
-    assert out["reopened"] == [1, True, out["before"]], out  # the token is back, from the new session
+    (token,), tag = out["before"]
+    assert "module" in token and tag == "shape", out
+    assert out["reopened"] == [1, True, [token], "shape"], out  # token and subscription again, on the new session
     kind, clear, waited = out["held"]
     assert kind == "error" and clear, out  # retried until REOPEN_OPEN_TIMEOUT, then the error main reports
     assert 0.5 <= waited < 10.0, out
