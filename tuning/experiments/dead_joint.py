@@ -3,7 +3,8 @@ Its torque leaves the shape force (NaN, as the distributed head does for a silen
 its joint then: holds its last command (hold), goes limp (limp), is held straight (straight),
 creeps toward where it is pushed (dampedF, F the share per tick), or still follows the wave
 (sensor: only its torque lost). "+share[K]" adds its missing bend to its K yaw neighbours
-on each side; "+virtualG" feeds the head, in place of NaN, G x the torque an obstacle holding
+on each side; "+rearlimp" makes every joint behind it limp, "+rearF" scales their commands by F,
+"+nearlimp" makes its two yaw neighbours limp; "+virtualG" feeds the head, in place of NaN, G x the torque an obstacle holding
 the joint where it is stuck would make (README, "Where a dead joint hurts"). $CONTROLLER
 picks the controller (default amp-wave-phase).
 `python tuning/experiments/dead_joint.py MODE[+shareK][+virtualG] FIRST_SEED N ['{"overrides"}']`
@@ -31,6 +32,8 @@ def one(args):
     base, *extras = mode.split("+")
     share = next((x for x in extras if x.startswith("share")), "")
     virtual = next((float(x[7:]) for x in extras if x.startswith("virtual")), None)
+    clip = next((float(x[4:]) for x in extras if x.startswith("clip")), 1.5)  # "+clipC": shared bends within +-C
+    rear = next((x[4:] for x in extras if x.startswith("rear")), None)  # "+rearlimp" / "+rearF": the joints behind it
 
     def source(tick, enc):
         tau = sea_external_torque(enc.motor, enc.output, robot.k_spring)
@@ -55,7 +58,13 @@ def one(args):
                 reach = int(share[5:] or 1)  # yaw neighbours on each side
                 near = [j for k in range(1, reach + 1) for j in (dead - 2 * k, dead + 2 * k) if 0 <= j < robot.n_modules]
                 for j in near:
-                    command[j] = np.clip(command[j] + (wanted - assumed) / len(near), -1.5, 1.5)
+                    command[j] = np.clip(command[j] + (wanted - assumed) / len(near), -clip, clip)
+            if "nearlimp" in extras:  # its two yaw neighbours limp: the body bends around the kink as pushed
+                near = [j for j in (dead - 2, dead + 2) if 0 <= j < robot.n_modules]
+                command[near] = enc.output[near]
+            if rear is not None:  # behind the dead joint: limp (a towed tail), or the wave scaled by F
+                behind = np.arange(dead + 1, robot.n_modules)
+                command[behind] = enc.output[behind] if rear == "limp" else float(rear) * command[behind]
         previous[:] = command
         return command
 
