@@ -108,9 +108,9 @@ class ReopenWatch:
     blocks about 10 s, eclipse-zenoh/zenoh#2675), not the moments after a freeze. The wait since
     the last reopen doubles with each one that brought nothing back, up to REOPEN_MAX_WAIT: a
     sender that is really gone costs a reopen now and then, not a churn. An input silent for
-    more than ``after`` / 2 (the link lease) is back once it has come steadily for RETURN_FOR:
-    a link whose lease runs out just after a cut ends delivers its backlog at once and then
-    closes (README, Faults), and that does not restart the silence.
+    more than ``after`` / 2 (the 1 s link lease, at the defaults) is back once it has come
+    steadily for RETURN_FOR: a link whose lease runs out just after a cut ends delivers its
+    backlog at once and then closes (README, Faults), and that does not restart the silence.
     """
 
     after: float

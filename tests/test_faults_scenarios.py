@@ -37,7 +37,7 @@ def test_a_module_cut_off_from_the_head_alone_rejoins_after_the_cut(tmp_path):
     row = run(tmp_path, "cut", Fault("cut", 2.0, 2.0, target=2), duration=7.0)
     cut = fault(row, "cut")
     assert cut["detection_ms"] is not None and cut["detection_ms"] <= 250, cut
-    assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut  # measured 1.4-1.5 s
+    assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut  # session 9: 0.4-1.3 s
     assert not set(row["modules_safe_stopped"]) - {2}, row
 
 

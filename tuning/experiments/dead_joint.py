@@ -3,11 +3,13 @@ Its torque leaves the shape force (NaN, as the distributed head does for a silen
 its joint then: holds its last command (hold), goes limp (limp), is held straight (straight),
 creeps toward where it is pushed (dampedF, F the share per tick), or still follows the wave
 (sensor: only its torque lost). "+share[K]" adds its missing bend to its K yaw neighbours
-on each side; "+rearlimp" makes every joint behind it limp, "+rearF" scales their commands by F,
-"+nearlimp" makes its two yaw neighbours limp; "+virtualG" feeds the head, in place of NaN, G x the torque an obstacle holding
+on each side ("+clipC": those bends within +-C rad, default 1.5); "+rearlimp" makes every
+joint behind it limp, "+rearF" scales their commands by F; "+nearlimp" makes its two yaw
+neighbours limp; "+virtualG" feeds the head, in place of NaN, G x the torque an obstacle holding
 the joint where it is stuck would make (README, "Where a dead joint hurts"). $CONTROLLER
 picks the controller (default amp-wave-phase).
-`python tuning/experiments/dead_joint.py MODE[+shareK][+virtualG] FIRST_SEED N ['{"overrides"}']`
+`python tuning/experiments/dead_joint.py MODE[+shareK][+clipC][+rearF|+rearlimp][+nearlimp][+virtualG] FIRST_SEED N`
+(then optionally '{"overrides"}')
 """
 import json, os, sys, time, statistics
 import numpy as np
