@@ -103,9 +103,11 @@ class ReopenWatch:
 
     One input older than ``after`` while every other one has come steadily (no gap over
     STEADY_AGE) for STEADY_FOR is a link to one sender that Zenoh did not restore: a new session
-    brings fresh links and declarations. Nothing else reopens: not every input silent (the
-    module's own link, which Zenoh's connect retries restore), not a lossy link (a close there
-    blocks about 10 s, eclipse-zenoh/zenoh#2675), not the moments after a freeze. The wait since
+    brings fresh links and declarations. With every input silent it reopens only after the
+    session lost every link for a lease (the module was cut off) and has had one again for
+    STEADY_FOR, and no input came for a lease: Zenoh restored its own link, but nothing comes.
+    Nothing else reopens: not a lossy link, which keeps some of its links (a close there blocks
+    about 10 s, eclipse-zenoh/zenoh#2675), not the moments after a freeze. The wait since
     the last reopen doubles with each one that brought nothing back, up to REOPEN_MAX_WAIT: a
     sender that is really gone costs a reopen now and then, not a churn. An input silent for
     more than ``after`` / 2 (the 1 s link lease, at the defaults) is back once it has come
@@ -118,10 +120,15 @@ class ReopenWatch:
     last: float = -math.inf  # when the session was last reopened
     steady_since: dict = field(default_factory=dict)  # input -> since when it has come steadily
     silent_since: dict = field(default_factory=dict)  # input -> its last arrival before a gap
+    cut_off: bool = False  # in this silence the session had no link at all for a lease: a partition
+    unlinked_since: float | None = None
+    linked_since: float | None = None  # linked again since, in this silence
 
-    def check(self, ages: dict[str, float], now: float, resumed: bool = False) -> str | None:
+    def check(self, ages: dict[str, float], now: float, resumed: bool = False,
+              linked=lambda: True) -> str | None:
         """The input to reopen for, or None. ``ages``: input -> s since it last came (inf: never
-        yet, a start-up, not a lost link); ``resumed``: the process was just frozen or starved."""
+        yet, a start-up, not a lost link); ``resumed``: the process was just frozen or starved;
+        ``linked()``: the session has a link to some peer now (asked while every input is silent)."""
         heard = {name: age for name, age in ages.items() if math.isfinite(age)}
         for name, age in heard.items():
             if resumed or age > STEADY_AGE:
@@ -135,6 +142,10 @@ class ReopenWatch:
             elif name in self.silent_since and (now - age - self.silent_since[name] < self.after / 2.0
                                                 or now - self.steady_since.get(name, now) >= RETURN_FOR):
                 self.silent_since.pop(name)  # back: a gap shorter than the lease closed no link
+        self._track_links(heard, now, resumed, linked)
+        if (self.cut_off and self.linked_since is not None and now - self.linked_since >= STEADY_FOR
+                and all(age > self.after / 2.0 for age in heard.values())):
+            return self._attempt(now, next(iter(heard)))  # linked again, and nothing comes for a lease
         lost = [name for name, age in heard.items() if now - self.silent_since.get(name, now - age) > self.after]
         if not lost:
             self.attempts = 0
@@ -143,9 +154,33 @@ class ReopenWatch:
         if not silent:
             return None
         others = [name for name in heard if name not in lost]
-        if not others or any(now - self.steady_since.get(name, now) < STEADY_FOR for name in others):
+        if not others:
+            return None  # every input lost: the module's own link, Zenoh's to restore (but above)
+        if any(now - self.steady_since.get(name, now) < STEADY_FOR for name in others):
             return None
+        return self._attempt(now, silent[0])
+
+    def _attempt(self, now: float, why: str) -> str | None:
+        """``why`` if the wait since the last reopen is over (it doubles with each one)."""
         if now - self.last <= min(self.after * 2.0 ** self.attempts, REOPEN_MAX_WAIT):
             return None
         self.attempts, self.last = self.attempts + 1, now
-        return silent[0]
+        return why
+
+    def _track_links(self, heard: dict, now: float, resumed: bool, linked) -> None:
+        """Did the session lose every link for a lease while every input was silent (cut off, as
+        in a partition; a lossy link keeps some), and since when has it a link again? Until
+        every input has come steadily for a lease: the links a heal brings back may deliver for
+        a moment and then close (README, Faults)."""
+        lease = self.after / 2.0
+        if resumed or not heard or all(now - self.steady_since.get(name, now) >= lease for name in heard):
+            self.cut_off, self.unlinked_since, self.linked_since = False, None, None
+        elif all(age > STEADY_AGE for age in heard.values()):
+            if not linked():
+                self.unlinked_since = now if self.unlinked_since is None else self.unlinked_since
+                self.linked_since = None
+            else:
+                if self.unlinked_since is not None and now - self.unlinked_since >= lease:
+                    self.cut_off = True
+                self.unlinked_since = None
+                self.linked_since = now if self.linked_since is None else self.linked_since

@@ -24,7 +24,8 @@ encoders older than ``--encoder-timeout`` -> safe stop at once. Only the
 highest head epoch seen is obeyed. Realtime: an input once heard and silent
 for ``--reopen-after`` s while the other comes steadily reopens the Zenoh
 session (fresh links and declarations, for a link Zenoh does not restore;
-modules.policy.ReopenWatch). Status changes, epoch changes, a resume after a
+modules.policy.ReopenWatch); so does every input silent after the module was
+cut off from every peer and linked again. Status changes, epoch changes, a resume after a
 freeze, a reopen and the rejection counts go to the log as ``EVENT`` lines.
 
 Imports no PyBullet and no plotting (tests check sys.modules).
@@ -172,6 +173,11 @@ class ModuleProcess:
         self.reopens += 1
         log_event(self.log, "session_reopened", now, index=self.spec.index, input=why, age=round(age, 3),
                   reopens=self.reopens)
+
+    def linked(self) -> bool:
+        """Has the session a link to any peer or router now?"""
+        info = self.session.info if self.session is not None else None
+        return info is not None and bool(list(info.peers_zid()) or list(info.routers_zid()))
 
     # -- input --------------------------------------------------------------------
     def dispatch(self, d: Delivery, now: float) -> None:
@@ -423,7 +429,7 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
             last_feedback = now
         if reopen_after:  # an input silent for long: a link Zenoh may never restore (README, Faults)
             ages = {"encoders": inputs.encoder_age, **({"shape": shape_age} if spec.is_active else {})}
-            why = watch.check(ages, now, resumed)
+            why = watch.check(ages, now, resumed, p.linked)
             resumed = False
             if why is not None:
                 p.reopen(why, ages[why], now, stop)

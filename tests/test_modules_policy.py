@@ -84,6 +84,45 @@ def test_no_reopen_on_a_lossy_link_after_a_freeze_or_with_every_input_silent():
     assert all(w.check({"encoders": 3.0 + k, "shape": 3.0 + k}, 30.0 + k) is None for k in range(60))
 
 
+def test_a_module_cut_off_and_linked_again_with_nothing_coming_reopens():
+    # partitioned at 10 s: its links go at 11 s (the lease), come back at 12.5 s, and still
+    # nothing comes (the peers kept its stale transport; README, Faults)
+    link = {"up": True}
+    w = ReopenWatch(2.0)
+    check = lambda t: w.check({"encoders": t - 10.0, "shape": t - 10.0}, t, linked=lambda: link["up"])  # noqa: E731
+    assert check(10.5) is None
+    link["up"] = False
+    assert all(check(11.0 + 0.1 * k) is None for k in range(15))
+    link["up"] = True
+    assert check(12.5) is None and check(12.9) is None  # linked 0.4 s: data may still come
+    assert check(13.1) is not None
+    assert check(13.2) is None  # then at doubling waits
+    w = ReopenWatch(2.0)  # the same, but the healed links deliver for 0.2 s and then close
+    link["up"] = True
+    w.check({"encoders": 0.01, "shape": 0.01}, 10.0, linked=lambda: link["up"])
+    link["up"] = False
+    assert all(w.check({"encoders": 0.1 * k, "shape": 0.1 * k}, 10.0 + 0.1 * k, linked=lambda: link["up"]) is None
+               for k in range(2, 21))
+    link["up"] = True
+    assert w.check({"encoders": 2.1, "shape": 2.1}, 12.1, linked=lambda: link["up"]) is None
+    for k in range(5):  # the burst
+        assert w.check({"encoders": 0.01, "shape": 0.01}, 12.2 + 0.05 * k, linked=lambda: link["up"]) is None
+    assert w.check({"encoders": 0.9, "shape": 0.9}, 13.3, linked=lambda: link["up"]) is None
+    assert w.check({"encoders": 1.1, "shape": 1.1}, 13.5, linked=lambda: link["up"]) is not None
+    w = ReopenWatch(2.0)  # 30 % loss: a link drops now and then, never every one for a lease
+    for k in range(100):
+        link["up"] = k % 5 != 0
+        assert w.check({"encoders": 3.0 + 0.1 * k, "shape": 3.0 + 0.1 * k}, 10.0 + 0.1 * k,
+                       linked=lambda: link["up"]) is None
+    w = ReopenWatch(2.0)  # a freeze: the process was away, not cut off
+    link["up"] = False
+    w.check({"encoders": 0.5, "shape": 0.5}, 20.0, linked=lambda: link["up"])
+    w.check({"encoders": 2.0, "shape": 2.0}, 21.5, linked=lambda: link["up"])
+    link["up"] = True
+    assert w.check({"encoders": 2.6, "shape": 2.6}, 22.1, resumed=True, linked=lambda: link["up"]) is None
+    assert w.check({"encoders": 3.2, "shape": 3.2}, 22.7, linked=lambda: link["up"]) is None
+
+
 def test_a_backlog_burst_from_a_closing_link_does_not_restart_the_silence():
     # the head's lease runs out only after the cut ends: its queued broadcasts arrive at once, then
     # nothing (tests/test_faults_scenarios.py, the cut); the silence still counts from 10.0
