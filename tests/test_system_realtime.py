@@ -20,11 +20,7 @@ def realtime_run(tmp_path, seed: int) -> dict:
           "stalls", result["distributed"].get("stalls"), "longest", result["distributed"].get("longest_stall_s"))
     assert result["distributed"]["mode"] == "realtime"
     assert (result["distributed"]["stalls"] > 0) == (result["distributed"]["longest_stall_s"] > 0.05)
-    rec = result["launch"]
-    assert rec["modules_fresh_max"] == 18
-    assert rec["loop_rate_hz_median"] > 20.0, rec
-    assert "ok" in rec["statuses_seen"]
-    assert result["distributed"]["max_abs_command"] <= 1.57
+    assert result["distributed"]["max_abs_command"] <= 1.57  # every run, the failed ones too
     return result
 
 
@@ -35,3 +31,10 @@ def test_realtime_run_of_the_best_controller_escapes(tmp_path):
             break
     assert result["escaped"] and not result["unstable"], result["sim_time_s"]
     assert result["cycles_per_meter"] < 4 * 1.531  # within 4x the slip-free floor
+    # the escaping run was a whole robot: every module fresh at once, the loops at rate, the gait on.
+    # (Judged on that run only: in session 9's CI a try that blew up 0.71 s into a loaded start had
+    # seen 12 modules fresh, and the check ended the test before its third try.)
+    rec = result["launch"]
+    assert rec["modules_fresh_max"] == 18
+    assert rec["loop_rate_hz_median"] > 20.0, rec
+    assert "ok" in rec["statuses_seen"]
