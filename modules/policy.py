@@ -124,6 +124,11 @@ class ReopenWatch:
     unlinked_since: float | None = None
     linked_since: float | None = None  # linked again since, in this silence
 
+    @property
+    def lease(self) -> float:
+        """s: half of ``after``; the link lease at the defaults (modules.process REOPEN_AFTER)."""
+        return self.after / 2.0
+
     def check(self, ages: dict[str, float], now: float, resumed: bool = False,
               linked=lambda: True) -> str | None:
         """The input to reopen for, or None. ``ages``: input -> s since it last came (inf: never
@@ -139,12 +144,12 @@ class ReopenWatch:
                 self.silent_since.pop(name, None)
             elif age > STEADY_AGE:
                 self.silent_since.setdefault(name, now - age)
-            elif name in self.silent_since and (now - age - self.silent_since[name] < self.after / 2.0
+            elif name in self.silent_since and (now - age - self.silent_since[name] < self.lease
                                                 or now - self.steady_since.get(name, now) >= RETURN_FOR):
                 self.silent_since.pop(name)  # back: a gap shorter than the lease closed no link
         self._track_links(heard, now, resumed, linked)
         if (self.cut_off and self.linked_since is not None and now - self.linked_since >= STEADY_FOR
-                and all(age > self.after / 2.0 for age in heard.values())):
+                and all(age > self.lease for age in heard.values())):
             return self._attempt(now, next(iter(heard)))  # linked again, and nothing comes for a lease
         lost = [name for name, age in heard.items() if now - self.silent_since.get(name, now - age) > self.after]
         if not lost:
@@ -172,15 +177,14 @@ class ReopenWatch:
         in a partition; a lossy link keeps some), and since when has it a link again? Until
         every input has come steadily for a lease: the links a heal brings back may deliver for
         a moment and then close (README, Faults)."""
-        lease = self.after / 2.0
-        if resumed or not heard or all(now - self.steady_since.get(name, now) >= lease for name in heard):
+        if resumed or not heard or all(now - self.steady_since.get(name, now) >= self.lease for name in heard):
             self.cut_off, self.unlinked_since, self.linked_since = False, None, None
         elif all(age > STEADY_AGE for age in heard.values()):
             if not linked():
                 self.unlinked_since = now if self.unlinked_since is None else self.unlinked_since
                 self.linked_since = None
             else:
-                if self.unlinked_since is not None and now - self.unlinked_since >= lease:
+                if self.unlinked_since is not None and now - self.unlinked_since >= self.lease:
                     self.cut_off = True
                 self.unlinked_since = None
                 self.linked_since = now if self.linked_since is None else self.linked_since

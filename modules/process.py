@@ -25,8 +25,9 @@ highest head epoch seen is obeyed. Realtime: an input once heard and silent
 for ``--reopen-after`` s while the other comes steadily reopens the Zenoh
 session (fresh links and declarations, for a link Zenoh does not restore;
 modules.policy.ReopenWatch); so does every input silent after the module was
-cut off from every peer and linked again. Status changes, epoch changes, a resume after a
-freeze, a reopen and the rejection counts go to the log as ``EVENT`` lines.
+cut off from every peer and linked again. Status changes, epoch changes, a
+resume after a freeze, a reopen and the rejection counts go to the log as
+``EVENT`` lines.
 
 Imports no PyBullet and no plotting (tests check sys.modules).
 """
