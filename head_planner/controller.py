@@ -32,11 +32,17 @@ class InProcessController:
         self.state: ShapeState | None = None
         self.record = record
         self._trace: dict[str, list] = {"t": [], "theta_d": [], "phase": [], "n_windows": [], "windows": []}
+        wave = params.wave
+        # running [amplitude min, max, ωs min, max, |phase deviation| max], from the nominal wave
+        self._excursions = [wave.amplitude, wave.amplitude, wave.omega_s, wave.omega_s, 0.0]
         if self.is_cpg:
             self.eps0 = nominal_offset(params, uniform_spacing(self.joint_s))
             self.central = CentralFeedback(self.eps0, 0.0, 0.0)
             self.oscillators = None
             self.messages: list[NeighborPhase] = []
+            self.spacing = uniform_spacing(self.joint_s)
+            # Ωt of the mean oscillator phase: mean φ_i = Ωt + π/2 - ωs,0 mean s_i at the nominal wave
+            self._mean_phase_to_omega_t = params.wave.omega_s * float(np.mean(self.joint_s)) - math.pi / 2
 
     @property
     def omega_t(self) -> float:
@@ -60,6 +66,7 @@ class InProcessController:
         if self.state is None:
             self.state = initial_shape_state(self.params, self.joint_s, t)
         setpoints = np.array([joint_setpoint(self.state, self.params, s, t) for s in self.joint_s])
+        self._track_shape(self.state)
         if self.record:
             self._record(t, setpoints)
         self.state = head_step(self.state, self.params, self.joint_s, torques, t + dt, dt)
@@ -77,6 +84,7 @@ class InProcessController:
                 self.oscillators[i], self.params, self.eps0, self.central, float(torques[i]), float(angles[i]),
                 previous_messages[i - 1] if i > 0 else None,
                 previous_messages[i + 1] if i + 1 < n else None, dt)
+        self._track_cpg(t)
         if self.record:
             self._record(t, setpoints)
         # the head: this tick's feedback -> the global offset the modules use next tick
@@ -88,7 +96,7 @@ class InProcessController:
         tr["t"].append(float(t))
         tr["theta_d"].append([float(v) for v in setpoints])
         if self.is_cpg:
-            tr["phase"].append(float(self.oscillators[0].phase - math.pi / 2))
+            tr["phase"].append(self._cpg_temporal_phase())
             tr["n_windows"].append(len(self.joint_s))
             tr["windows"].append([])
             return
@@ -100,6 +108,60 @@ class InProcessController:
              "omega_s": float(st.omega_s[j]), "amplitude": float(st.amplitude[j])}
             for j in range(st.n_windows) if st.edges[j + 1] > 0.0 and st.edges[j] < 1.0
         ])
+
+    def _track_shape(self, st: ShapeState) -> None:
+        """Fold the commanded state into the excursions: windows overlapping 0 < s < 1 only."""
+        ex, compliant = self._excursions, self.params.compliant
+        if "amplitude" in compliant or "omega_s" in compliant:
+            edges = st.edges  # window j spans edges[j]..edges[j+1]; sorted, so the body's are a slice
+            lo = max(int(np.searchsorted(edges, 0.0, side="right")) - 1, 0)
+            hi = min(int(np.searchsorted(edges, 1.0, side="left")), st.n_windows)
+            if lo < hi:
+                if "amplitude" in compliant:
+                    body = st.amplitude[lo:hi]
+                    ex[0], ex[1] = min(ex[0], float(body.min())), max(ex[1], float(body.max()))
+                if "omega_s" in compliant:
+                    body = st.omega_s[lo:hi]
+                    ex[2], ex[3] = min(ex[2], float(body.min())), max(ex[3], float(body.max()))
+        if "phase" in compliant:
+            ex[4] = max(ex[4], abs(float(st.phase_deviation)))
+
+    def _cpg_temporal_phase(self) -> float:
+        """Ωt of the CPG: the mean oscillator phase, shifted so the nominal wave gives ωT t + initial phase."""
+        return math.fsum(o.phase for o in self.oscillators) / len(self.oscillators) + self._mean_phase_to_omega_t
+
+    def _track_cpg(self, t: float) -> None:
+        """Fold the oscillators (at time t) into the excursions."""
+        ex, oscillators = self._excursions, self.oscillators
+        for o in oscillators:
+            if o.amplitude < ex[0]:
+                ex[0] = o.amplitude
+            elif o.amplitude > ex[1]:
+                ex[1] = o.amplitude
+        if self.params.feedback == "central":
+            lags = (self.central.offset,)
+        elif self.params.feedback == "decentral":
+            lags = [o.offset for o in oscillators[:-1]]  # the last joint has no next one
+        else:
+            lags = ()
+        for eps in lags:
+            ex[2], ex[3] = min(ex[2], eps / self.spacing), max(ex[3], eps / self.spacing)
+        nominal = self.params.initial_phase + self.params.wave.omega_t * t
+        ex[4] = max(ex[4], abs(self._cpg_temporal_phase() - nominal))
+
+    def excursions(self) -> dict[str, float]:
+        """How far the shape has been pushed off nominal so far (the compliance evidence).
+
+        amplitude_min/max (rad) and omega_s_min/max (rad per body length) over the
+        commanded shape: for shape-based controllers the windows overlapping the body
+        (0 < s < 1), for CPGs the A_i and the equivalent spatial frequency ε_i / δs of
+        the lags in use. phase_deviation_max (rad) is the largest |Ωt - ωT t - initial
+        phase|; a CPG's Ωt is its mean oscillator phase, which the antisymmetric
+        coupling keeps on ωT t (so it stays 0 up to rounding unless the oscillators are
+        reset). Parameters that are not compliant report their nominal values and 0.
+        """
+        keys = ("amplitude_min", "amplitude_max", "omega_s_min", "omega_s_max", "phase_deviation_max")
+        return dict(zip(keys, map(float, self._excursions)))
 
     def trace(self) -> dict[str, list]:
         """Per-step internals (recorded when record=True): t, theta_d, phase, n_windows, windows."""

@@ -4,6 +4,25 @@ Convention: the offset ε_i between oscillator i and the next one is a lag,
 φ_i - φ_{i+1} = ε_i at lock, so ε0 = ωs,0 δs reproduces eq. (1):
 θ_i = A cos φ_i with φ_i = Ωt - ωs s_i + π/2 equals A sin(ωs s_i - Ωt).
 (EQUATIONS.md writes the same coupling with ε_{i,i+1} = -ε_i.)
+
+Signs: τ is τext, the torque the environment applies to the joint, and the
+feedback signal is u_i = τ_i sign(θ_i) (> 0: the environment bends the joint
+further). Amplitude: ∂θ_i/∂A_i = cos φ_i has the sign of θ_i, so the forcing
++g u_i on A_i (eqs. 14, 16 with +τ sign θ) moves θ_i toward the push at every
+phase. Offset: the coupling is antisymmetric, so the mean phase runs at ωT
+whatever ε is, and at lock a change dε of every lag (eq. 13), or of the two
+lags beside an interior joint j (eq. 15), turns the phases about the body's middle:
+dφ_j = -c_j (j - m) dε with m = (N-1)/2, c_j = 1 (13) or 2/N (15), hence
+dθ_j = c_j (j - m) A sin φ_j dε. With dε = -g u_j that is
+dθ_j = -g c_j τ_j (j - m) A sin φ_j sign(cos φ_j): the signal is in quadrature
+with ∂θ_j/∂ε, so no sign of u yields at every phase. The forcing -g u (eqs. 13,
+15 as printed) yields while (j - m) sin 2φ_j < 0, i.e. for head-half joints
+while |θ_j| shrinks and tail-half joints while |θ_j| grows; averaged over the
+phase at which a push starts, the response a lag δ in (0, π) later is
+∝ -(j - m) sin δ: head-half joints yield, tail-half joints give way the other
+way, the middle joint does not feel ε. The head half meets the pegs first, so
+the offset forcing is -g u: a push that bends the joints further shrinks ε (a
+longer wave).
 """
 from __future__ import annotations
 
@@ -107,18 +126,19 @@ def oscillator_step(
     if following is not None:
         phase_rate += w * math.sin(following.phase - osc.phase + lag_to_next)
     phase = osc.phase + phase_rate * dt
-    # Eqs. (3), (14), (16): Ä = a((a/4)(A0 - A) - Ȧ - g f), an eq. (7) system with M=1, B=a, K=a²/4.
+    # Eqs. (3), (14), (16): Ä = a((a/4)(A0 - A) - Ȧ + g u), an eq. (7) system with M=1, B=a, K=a²/4;
+    # +g u grows |θ_i| when the environment bends the joint further (module docstring).
     a = params.amplitude_rate
     amp_dev, amp_rate = admittance_step(
         osc.amplitude - params.wave.amplitude, osc.amplitude_rate,
-        -a * params.amplitude_feedback_gain * amplitude_force, Admittance(1.0, a, a * a / 4), dt)
+        a * params.amplitude_feedback_gain * amplitude_force, Admittance(1.0, a, a * a / 4), dt)
     amplitude = params.wave.amplitude + float(amp_dev)
     lo, hi = params.amplitude_bounds
     if not lo <= amplitude <= hi:
         amplitude, amp_rate = min(max(amplitude, lo), hi), 0.0
     offset, offset_rate = osc.offset, osc.offset_rate
     if params.feedback == "decentral" and following is not None:
-        # Eq. (15): the lag to the next joint, forced by both joints' signed torques.
+        # Eq. (15): the lag to the next joint, forced by both joints' signed torques (sign: module docstring).
         force = -params.offset_feedback_gain * 0.5 * (own + following.signed_torque)
         dev, rate = admittance_step(osc.offset - eps0, osc.offset_rate, force, params.offset_gains, dt)
         offset, offset_rate = _clip(eps0 + dev, params.offset_bounds), float(rate)

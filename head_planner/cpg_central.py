@@ -13,7 +13,11 @@ from head_planner.params import CPGParams
 def central_feedback_step(
     state: CentralFeedback, params: CPGParams, eps0: float, torques: np.ndarray, angles: np.ndarray, dt: float
 ) -> CentralFeedback:
-    """Eq. (13): the global offset ε driven by the mean signed torque of the live joints."""
+    """Eq. (13): the global offset ε driven by the mean signed torque of the live joints.
+
+    The forcing is -g τ̄ (ε shrinks when the environment bends the joints further); the
+    sign and where it yields are derived in head_planner.cpg's docstring.
+    """
     signed = [signed_torque(tau, th) for tau, th in zip(torques, angles) if math.isfinite(tau)]
     mean = float(np.mean(signed)) if signed else 0.0
     if params.feedback != "central":

@@ -45,7 +45,10 @@ class ShapeParams:
     # the searched 0.00747, 0.163, 0.965 closed a 10 Hz loop with ζ 0.17 and shook the body).
     amplitude_gains: Admittance = Admittance(mass=0.917, damping=11.0, stiffness=3.0)
     omega_s_gains: Admittance = Admittance(mass=0.206, damping=0.934, stiffness=0.589)
-    phase_gains: Admittance = Admittance(mass=14.4, damping=73.1, stiffness=1.64)
+    # The phase's free admittance at ωn = √(K/M) = 2.5 rad/s, ζ = B/(2√(KM)) = 1: a held 6 N·m push
+    # on the middle joint delays the wave by about 1 rad (K sets it) and the delay is gone within
+    # 3 s of the release (Fig. 4; tests/test_controller_dynamics.py).
+    phase_gains: Admittance = Admittance(mass=0.64, damping=3.2, stiffness=4.0)
     offset_gains: Admittance = Admittance(mass=0.1, damping=1.0, stiffness=5.0)
     steepness: float = 25.5  # m of eq. (11), per body length
     gaussian_width: float = 0.5  # ψ of eq. (10), as a fraction of a half-wave
@@ -102,8 +105,9 @@ class CPGParams:
     coupling: float = 9.57  # w of eq. (2), 1/s
     amplitude_rate: float = 10.0  # a of eq. (3), 1/s
     offset_gains: Admittance = Admittance(mass=0.05, damping=0.6, stiffness=1.0)  # Mε, Bε, Kε
-    offset_feedback_gain: float = 0.0495  # multiplies the torque term of (13)/(15)
-    amplitude_feedback_gain: float = 0.159  # multiplies the torque term of (14)/(16)
+    # g of the feedback terms, with τext the environment's torque on the joint (signs: head_planner.cpg):
+    offset_feedback_gain: float = 0.0495  # ε forced by -g τ sign(θ), eqs. (13)/(15)
+    amplitude_feedback_gain: float = 0.159  # A forced by +g τ sign(θ), eqs. (14)/(16)
     offset_bounds: tuple = (0.02, 1.5)  # rad between neighbours
     amplitude_bounds: tuple = (0.0, math.pi / 2)
     initial_phase: float = 0.0

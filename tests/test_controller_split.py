@@ -112,3 +112,15 @@ def test_shape_bench_rejects_bad_arguments(args, message):
     result = run_snake("shape", "--duration", "0.1", *args)
     assert result.returncode == 2
     assert message in result.stderr
+
+
+def test_shape_bench_without_push_is_a_free_run(tmp_path):
+    from head_planner.shape_bench import DEMO_PUSH, main
+    out = tmp_path / "free.json"
+    assert main(["--duration", "1", "--rate", "100", "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert record["pushes"] == []
+    assert record["excursions"]["phase_deviation_max"] == 0.0
+    demo = tmp_path / "demo.json"
+    assert main(["--duration", "1", "--rate", "100", "--demo-push", "--json", str(demo)]) == 0
+    assert json.loads(demo.read_text())["pushes"] == [vars(DEMO_PUSH)]
