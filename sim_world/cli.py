@@ -9,16 +9,19 @@ import time
 from pathlib import Path
 
 from deploy.args import json_object, positive
-from sim_world.pegs import PEG_KINDS, PegParams
+from sim_world.boards import BOARD_NAMES, DEFAULT_BOARD
+from sim_world.pegs import PEG_KINDS
 
 
 def _trial_parser(prog: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=prog, description="Run one trial of the peg-array experiment.")
     parser.add_argument("--controller", required=True, help="controller name (head_planner.controller)")
     parser.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
-    parser.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
+    parser.add_argument("--board", choices=BOARD_NAMES, default=DEFAULT_BOARD,
+                        help=f"named peg board (sim_world.boards), default {DEFAULT_BOARD}")
+    parser.add_argument("--pegs", choices=PEG_KINDS, default=None, help="peg kind, overriding the board's")
     parser.add_argument("--spacing", type=positive, default=None,
-                        help="peg spacing, m (lattice spacing, or irregular mean spacing)")
+                        help="peg spacing, m (lattice spacing, or irregular mean spacing), overriding the board's")
     parser.add_argument("--duration", type=positive, default=120.0, help="time limit, s of simulated time")
     parser.add_argument("--overrides", type=json_object, default=None, help="controller parameters, JSON object")
     parser.add_argument("--json", type=Path, default=None, help="write the result here")
@@ -29,19 +32,17 @@ def _trial_parser(prog: str) -> argparse.ArgumentParser:
 
 
 def _config(args):
-    from sim_world.trial import TrialConfig
+    from sim_world.trial import trial_config
 
-    pegs = PegParams(kind=args.pegs)
-    if args.spacing is not None:
-        pegs = dataclasses.replace(pegs, spacing=args.spacing)
-    return TrialConfig(controller=args.controller, seed=args.seed, pegs=pegs, duration=args.duration,
-                       overrides=args.overrides)
+    return trial_config(args.seed, args.pegs, args.spacing, board=args.board, controller=args.controller,
+                        duration=args.duration, overrides=args.overrides)
 
 
 def _summary(result) -> str:
     return (f"{result.controller} seed {result.seed}: {result.cycles_per_meter:.3f} cycles/m over "
             f"{result.distance_m:.3f} m, {'escaped' if result.escaped else 'did not escape'} after "
-            f"{result.sim_time_s:.1f} s, {result.jams} jams, wall {result.wall_time_s:.1f} s "
+            f"{result.sim_time_s:.1f} s, {result.jams} jams, |tau_ext| p95 "
+            f"{result.loads.get('p95_abs_torque', 0.0):.2f} N*m, wall {result.wall_time_s:.1f} s "
             f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.1f}x real time)")
 
 
@@ -110,18 +111,20 @@ def bench_world_main(argv: list[str]) -> int:
     parser.add_argument("--controller", default="amp-wave-phase")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--duration", type=positive, default=120.0)
-    parser.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
+    parser.add_argument("--board", choices=BOARD_NAMES, default=DEFAULT_BOARD)
+    parser.add_argument("--pegs", choices=PEG_KINDS, default=None, help="peg kind, overriding the board's")
     args = parser.parse_args(argv)
     trial_args = _trial_parser("snake bench world").parse_args(
         ["--controller", args.controller, "--seed", str(args.seed), "--duration", str(args.duration),
-         "--pegs", args.pegs])
+         "--board", args.board] + (["--pegs", args.pegs] if args.pegs else []))
     config = dataclasses.replace(_config(trial_args), stop_on_escape=False)
     try:
         plain = run_trial(config)
     except ValueError as err:
         print(f"snake bench world: error: {err}", file=sys.stderr)
         return 2
-    print(f"trial: {args.controller}, seed {args.seed}, {args.pegs} pegs ({len(plain.pegs_xy)}), "
+    print(f"trial: {args.controller}, seed {args.seed}, {args.board} board, {plain.pegs_kind} pegs "
+          f"({len(plain.pegs_xy)}), "
           f"{plain.sim_time_s:.1f} s simulated in {plain.wall_time_s:.2f} s wall: "
           f"{plain.sim_time_s / plain.wall_time_s:.1f}x real time")
     timers: dict[str, float] = {}

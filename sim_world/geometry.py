@@ -1,7 +1,7 @@
 """Planar kinematics of the chain (pure numpy): where the body lies for given joint angles.
 
-Used to place the robot at a trial's start and to clear pegs around that pose. Only
-yaw joints bend the planar body; pitch joints are taken straight.
+Used to place the robot at a trial's start and to settle the pegs around that pose.
+Only yaw joints bend the planar body; pitch joints are taken straight.
 """
 from __future__ import annotations
 
@@ -48,3 +48,13 @@ def place_body(robot: RobotParams, center, heading: float, joints: np.ndarray) -
     axis = axis + (np.asarray(center, dtype=float) - axis[1:-1].mean(axis=0))
     head_com = 0.5 * (axis[0] + axis[1])
     return Pose(float(head_com[0]), float(head_com[1]), float(head_heading), joints), axis
+
+
+def body_core(axis: np.ndarray, radius: float) -> np.ndarray:
+    """The body axis with each end pulled in by `radius`: its `radius` neighbourhood is the
+    body's collision shape (capsules whose end caps stop at the head and tail tips, urdf.py)."""
+    core = np.array(axis, dtype=float)
+    for end, inner in ((0, 1), (-1, -2)):
+        step = core[inner] - core[end]
+        core[end] = core[end] + radius * step / np.hypot(*step)
+    return core

@@ -10,6 +10,8 @@
 * unstable: the mean marker faster than `blowup_speed` (a numerical blow-up, e.g.
   a controller fighting the SEA spring at high gain): the trial stops there, the
   distance counts up to that moment and the cycles to the time limit.
+* loads: mean, 95th percentile and maximum of |tau_ext| (N*m) over the active joints
+  and every control tick, the evidence that the pegs load the body.
 * a jam: a run of >= `jam_min_cycles` consecutive nominal cycles in each of which the
   smoothed mean marker advanced less than `jam_advance` (m). The slip-free advance is
   about 0.65 m per cycle, a glide among pegs about 0.3 m, so 0.05 m is a stall.
@@ -75,3 +77,12 @@ def jam_runs(smoothed: np.ndarray, samples_per_cycle: int, params: MetricParams)
             jams, jammed = jams + 1, jammed + run
         run = 0
     return jams, jammed
+
+
+def load_summary(abs_torque: np.ndarray) -> dict[str, float]:
+    """{"mean_abs_torque", "p95_abs_torque", "max_abs_torque"} of |tau_ext| samples, N*m (0 if none)."""
+    values = np.asarray(abs_torque, dtype=float).ravel()
+    if len(values) == 0:
+        return {"mean_abs_torque": 0.0, "p95_abs_torque": 0.0, "max_abs_torque": 0.0}
+    return {"mean_abs_torque": float(values.mean()), "p95_abs_torque": float(np.percentile(values, 95)),
+            "max_abs_torque": float(values.max())}

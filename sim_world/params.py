@@ -27,6 +27,12 @@ class RobotParams:
     #: deflection (a rubber element), resolves 8 mN*m per 14-bit encoder count, and is
     #: integrated explicitly at physics_dt = 1.25 ms with a 2x margin (README).
     k_spring: float = 20.0  # N*m/rad
+    #: Viscous loss of the rubber element, on the spring's rate: torque = k (motor - output)
+    #: + c (motor_rate - output_rate), integrated explicitly. The chain's fastest mode (tail,
+    #: effective inertia ~3.5e-5 kg*m^2) sets the limit: c dt / I = 0.54 and damping ratio
+    #: ~0.3 there; free vibration stays bounded up to 1.45 physics_dt (c 0.03 fails at 1.3,
+    #: c 0.05 at 1.0; tests/test_world_physics.py).
+    spring_damping: float = 0.015  # N*m*s/rad
     #: Encoders: absolute, per module, motor side and output side.
     encoder_resolution: float = 2.0 * np.pi / 2**14  # rad per count; 0 = exact
     encoder_noise: float = 0.0  # rad, standard deviation of Gaussian noise
@@ -44,7 +50,8 @@ class WorldParams:
     gravity: float = 9.81  # m/s^2, only sets the normal load of the friction model
     #: Regularization of Coulomb friction: F = -mu N v / sqrt(|v|^2 + eps^2).
     friction_eps: float = 0.005  # m/s
-    mu_peg: float = 0.02  # pegs are near-frictionless (PyBullet combines 1.0 * mu_peg)
+    #: braided polyester sleeve on the pegs (PyBullet combines 1.0 * mu_peg); sim_world.boards
+    mu_peg: float = 0.25
     solver_iterations: int = 10
     #: natural frequency of the vertical spring that holds each piece in the board's plane
     plane_hz: float = 20.0

@@ -1,9 +1,9 @@
 """Peg fields (pure numpy): irregular dart-thrown arrays and square / hexagonal lattices.
 
-A field is a disc of radius `field_radius` around a centre (the outer boundary a trial
-escapes through), filled with vertical pegs. With the "fit" placement (the default) the
-trial puts the body down between the pegs, as on the paper's board, and no peg moves;
-with "clear" (sessions 1-2) the pegs that the first drawn pose would touch are removed.
+A field is a disc of radius `field_radius` around a centre filled with vertical pegs;
+the outermost peg is the outer boundary a trial escapes through. The robot is put down
+on the board as drawn: a peg the body would overlap is pushed out to touch it
+(`settle_pegs`), or removed if there is no room for it there.
 """
 from __future__ import annotations
 
@@ -12,25 +12,23 @@ from dataclasses import dataclass
 import numpy as np
 
 PEG_KINDS = ("irregular", "square", "hex", "none")
-#: fit: the start pose is drawn until the body lies between the pegs (sim_world.trial);
-#: clear: the first pose is kept and the pegs within reach of it removed, which leaves a
-#: body-shaped corridor where a wave can wiggle in place without grip (README, Fig. 6)
-PLACEMENTS = ("fit", "clear")
+#: a peg pushed out of the body stops this far beyond touching (m): contact, no overlap
+TOUCH_GAP = 1e-6
 
 
 @dataclass(frozen=True)
 class PegParams:
-    """What kind of field, how dense, how big."""
+    """What kind of field, how dense, how big. The defaults are the "paper" board (sim_world.boards)."""
 
     kind: str = "irregular"
     radius: float = 0.02  # m, peg radius
-    #: irregular: minimum centre-to-centre distance (gap 0.11 m, wider than the 0.051 m body)
-    min_distance: float = 0.15
-    #: irregular: target mean spacing 1/sqrt(density); lattices: the lattice spacing
-    spacing: float = 0.19
-    field_radius: float = 1.5  # m, the outer boundary, about 1.3 body lengths
-    clearance: float = 0.005  # m, free gap kept between the initial body surface and a peg
-    placement: str = "fit"  # PLACEMENTS; "clear" with clearance 0.03 is sessions 1-2's protocol
+    #: irregular: minimum centre-to-centre distance: two radii plus just over a body
+    #: diameter (0.051 m), so the narrowest gaps are pinch points the body barely passes
+    min_distance: float = 0.095
+    #: irregular: target mean spacing 1/sqrt(density); lattices: the lattice spacing.
+    #: 0.25 m is far below saturation (~1.2 x min_distance): gaps spread from 0.055 to ~0.3 m
+    spacing: float = 0.25
+    field_radius: float = 3.0  # m, the outer boundary: 6 or more nominal cycles from the centre
     max_attempts_per_peg: int = 40  # dart throwing gives up after this many misses per peg
 
 
@@ -47,21 +45,29 @@ def irregular_pegs(params: PegParams, rng: np.random.Generator) -> np.ndarray:
     Stops at the target count (density x area) or after max_attempts_per_peg x target
     candidates; random sequential adsorption saturates near 0.547 disc coverage, so a
     spacing below about 1.2 x min_distance is not reachable and gives a saturated field.
+    Kept pegs are bucketed in a grid of min_distance cells, so a candidate is checked
+    against its 3 x 3 neighbouring cells only (the same field as checking all of them).
     """
     area = np.pi * params.field_radius**2
     target = int(round(density_of(params) * area))
     kept = np.empty((target, 2))
     count = 0
-    d2 = params.min_distance**2
+    cell, d2 = params.min_distance, params.min_distance**2
+    grid: dict[tuple[int, int], list[tuple[float, float]]] = {}
+    uniform, cos, sin, sqrt = rng.uniform, np.cos, np.sin, np.sqrt
     for _ in range(params.max_attempts_per_peg * target):
         if count == target:
             break
-        r = params.field_radius * np.sqrt(rng.uniform())
-        a = rng.uniform(0.0, 2.0 * np.pi)
-        candidate = np.array([r * np.cos(a), r * np.sin(a)])
-        if count == 0 or np.min(np.sum((kept[:count] - candidate) ** 2, axis=1)) >= d2:
-            kept[count] = candidate
-            count += 1
+        r = params.field_radius * sqrt(uniform())
+        a = uniform(0.0, 2.0 * np.pi)
+        x, y = float(r * cos(a)), float(r * sin(a))
+        i, j = int(np.floor(x / cell)), int(np.floor(y / cell))
+        if any((x - px) ** 2 + (y - py) ** 2 < d2
+               for di in (-1, 0, 1) for dj in (-1, 0, 1) for px, py in grid.get((i + di, j + dj), ())):
+            continue
+        grid.setdefault((i, j), []).append((x, y))
+        kept[count] = x, y
+        count += 1
     return kept[:count]
 
 
@@ -82,30 +88,56 @@ def lattice_pegs(params: PegParams, rng: np.random.Generator) -> np.ndarray:
     return points[np.hypot(points[:, 0], points[:, 1]) <= params.field_radius]
 
 
-def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """Shortest distance from each point (n, 2) to a polyline (m, 2)."""
+def nearest_on_polyline(points: np.ndarray, polyline: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each point (n, 2): (distance to the polyline (m, 2), nearest point on it, index of its segment)."""
     points = np.asarray(points, dtype=float).reshape(-1, 2)
-    a, b = polyline[:-1], polyline[1:]
-    ab = b - a
+    polyline = np.asarray(polyline, dtype=float)
+    a, ab = polyline[:-1], np.diff(polyline, axis=0)
     rel = points[:, None, :] - a[None, :, :]
     u = np.clip(np.sum(rel * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=1), 1e-12), 0.0, 1.0)
     nearest = a[None] + u[..., None] * ab[None]
-    return np.min(np.linalg.norm(points[:, None, :] - nearest, axis=2), axis=1) if len(points) else np.zeros(0)
+    d = np.linalg.norm(points[:, None, :] - nearest, axis=2)
+    segment = np.argmin(d, axis=1) if len(points) else np.zeros(0, dtype=int)
+    rows = np.arange(len(points))
+    return d[rows, segment], nearest[rows, segment], segment
 
 
-def clear_around(pegs: np.ndarray, polyline: np.ndarray, min_distance: float) -> np.ndarray:
-    """Drop pegs whose centre is closer than min_distance to the body axis polyline."""
+def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Shortest distance from each point (n, 2) to a polyline (m, 2)."""
+    return nearest_on_polyline(points, polyline)[0]
+
+
+def settle_pegs(pegs: np.ndarray, body_core: np.ndarray, body_radius: float, peg_radius: float) -> np.ndarray:
+    """The pegs once the body is put down: none overlaps it, contact is allowed.
+
+    `body_core` is the polyline whose `body_radius` neighbourhood is the body's collision
+    shape (geometry.body_core). Each peg closer than touching (body_radius + peg_radius)
+    moves away along the perpendicular from its nearest point on the body to just beyond
+    touching (TOUCH_GAP); one that then overlaps another part of the body is removed.
+    """
+    pegs = np.asarray(pegs, dtype=float).reshape(-1, 2).copy()
     if len(pegs) == 0:
-        return pegs.reshape(0, 2)
-    return pegs[distance_to_polyline(pegs, polyline) >= min_distance]
+        return pegs
+    touch = body_radius + peg_radius
+    d, nearest, segment = nearest_on_polyline(pegs, body_core)
+    inside = np.flatnonzero(d < touch)
+    if len(inside) == 0:
+        return pegs
+    away = pegs[inside] - nearest[inside]
+    length = np.hypot(away[:, 0], away[:, 1])
+    ab = np.diff(body_core, axis=0)[segment[inside]]
+    left = np.column_stack([-ab[:, 1], ab[:, 0]]) / np.maximum(np.hypot(ab[:, 0], ab[:, 1]), 1e-12)[:, None]
+    on_axis = length < 1e-12  # a centre on the axis itself goes to the segment's left
+    direction = np.where(on_axis[:, None], left, away / np.where(on_axis, 1.0, length)[:, None])
+    pegs[inside] = nearest[inside] + (touch + TOUCH_GAP) * direction
+    still = distance_to_polyline(pegs[inside], body_core) < touch
+    return np.delete(pegs, inside[still], axis=0)
 
 
-def peg_field(params: PegParams, seed: int, center: np.ndarray, body_radius: float) -> np.ndarray:
-    """Peg centres (n, 2) of the field of `params` around `center`, before any placement."""
+def peg_field(params: PegParams, seed: int, center=(0.0, 0.0), body_radius: float = 0.0255) -> np.ndarray:
+    """Peg centres (n, 2) of the field of `params` around `center`, as drawn (before the body is put down)."""
     if params.kind not in PEG_KINDS:
         raise ValueError(f"unknown peg kind {params.kind!r}; choose one of {', '.join(PEG_KINDS)}")
-    if params.placement not in PLACEMENTS:
-        raise ValueError(f"unknown placement {params.placement!r}; choose one of {', '.join(PLACEMENTS)}")
     if params.kind == "none":
         return np.zeros((0, 2))
     if params.kind == "irregular" and params.min_distance - 2 * params.radius <= 2 * body_radius:
@@ -115,28 +147,13 @@ def peg_field(params: PegParams, seed: int, center: np.ndarray, body_radius: flo
     return local + np.asarray(center, dtype=float)
 
 
-def start_distance(params: PegParams, body_radius: float) -> float:
-    """Least distance from the initial body axis to a peg centre: radii plus the clearance."""
-    return body_radius + params.radius + params.clearance
+def outer_radius(pegs: np.ndarray, center=(0.0, 0.0)) -> float:
+    """Distance from `center` to the farthest peg centre: the field's outer boundary (0 without pegs)."""
+    d = np.asarray(pegs, dtype=float).reshape(-1, 2) - np.asarray(center, dtype=float)
+    return float(np.hypot(d[:, 0], d[:, 1]).max()) if len(d) else 0.0
 
 
-def body_fits(pegs: np.ndarray, body_axis: np.ndarray, params: PegParams, body_radius: float) -> bool:
-    """True if no peg lies within start_distance of the body axis polyline."""
-    return len(pegs) == 0 or bool(distance_to_polyline(pegs, body_axis).min() >= start_distance(params, body_radius))
-
-
-def make_field(
-    params: PegParams, seed: int, center: np.ndarray, body_axis: np.ndarray, body_radius: float
-) -> np.ndarray:
-    """Peg centres (n, 2): the field of `params` around `center`, cleared around `body_axis`.
-
-    A pose that fits (body_fits) clears nothing: the "fit" placement's field is unchanged.
-    """
-    pegs = peg_field(params, seed, center, body_radius)
-    return clear_around(pegs, body_axis, start_distance(params, body_radius))
-
-
-def outside_field(points: np.ndarray, center: np.ndarray, params: PegParams) -> np.ndarray:
-    """True for each point beyond the field's outer boundary."""
+def outside(points: np.ndarray, center, radius: float) -> np.ndarray:
+    """True for each point farther than `radius` from `center`."""
     d = np.asarray(points, dtype=float).reshape(-1, 2) - np.asarray(center, dtype=float)
-    return np.hypot(d[:, 0], d[:, 1]) > params.field_radius
+    return np.hypot(d[:, 0], d[:, 1]) > radius

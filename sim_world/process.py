@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from deploy.args import add_run_arguments, positive
+from sim_world.boards import DEFAULT_BOARD
 from transport import keys
 from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
@@ -132,8 +133,7 @@ def apply(command: np.ndarray, msg: MotorCommand, output_angle: float) -> None:
 def held_start_pose(command: np.ndarray | None, enc) -> np.ndarray:
     """The command vector; before any command, every motor holds where it stands, as a driver does.
 
-    (Zeros there once snapped a body started in its wave, 5 mm from the pegs, toward
-    straight: realtime runs stopped as unstable within 0.6 s.)
+    (Zeros would snap a body started in its wave toward straight, against its pegs.)
     """
     return np.array(enc.motor, dtype=float) if command is None else command
 
@@ -288,19 +288,22 @@ def trial_config(args):
     """The TrialConfig of these flags: the same fields `snake trial` sets, so the numbers agree."""
     from sim_world.trial import trial_config as config_for
 
-    return config_for(args.seed, args.pegs, args.spacing, args.modules, controller=args.controller,
+    return config_for(args.seed, args.pegs, args.spacing, args.modules, getattr(args, "board", DEFAULT_BOARD),
+                      controller=args.controller,
                       duration=args.duration, overrides=args.overrides, control_dt=1.0 / args.rate,
                       stop_on_escape=not args.no_stop_on_escape)
 
 
 def parser() -> argparse.ArgumentParser:
+    from sim_world.boards import BOARD_NAMES
     from sim_world.pegs import PEG_KINDS
 
     ap = argparse.ArgumentParser(prog="snake world", description="PyBullet world: encoders out, commands in.")
     add_run_arguments(ap)
     ap.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
-    ap.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
-    ap.add_argument("--spacing", type=positive, default=None, help="peg spacing, m")
+    ap.add_argument("--board", choices=BOARD_NAMES, default=DEFAULT_BOARD, help="named peg board (sim_world.boards)")
+    ap.add_argument("--pegs", choices=PEG_KINDS, default=None, help="peg kind, overriding the board's")
+    ap.add_argument("--spacing", type=positive, default=None, help="peg spacing, m, overriding the board's")
     ap.add_argument("--duration", type=positive, default=120.0, help="time limit, s of simulated time")
     ap.add_argument("--no-stop-on-escape", action="store_true", help="run the whole duration")
     ap.add_argument("--startup-timeout", type=positive, default=60.0,

@@ -3,6 +3,8 @@
 Sign convention (one place for it):
   * tau_spring = k * (motor - output) is the torque the spring (driven by the motor)
     applies to the output side, the PyBullet joint. Positive turns the joint towards +.
+    The element also has a viscous loss on its rate, c * (motor_rate - output_rate)
+    (`sea_torque`), which the encoders do not see.
   * tau_ext = k * (output - motor) = -tau_spring is the torque the ENVIRONMENT applies
     to the joint, the quantity the compliant controller wants: at rest the environment
     balances the spring. A peg pushing the joint towards + makes output > motor, so
@@ -19,6 +21,15 @@ from modules.sea import sea_external_torque  # noqa: F401
 def spring_torque(motor: np.ndarray, output: np.ndarray, k_spring: float) -> np.ndarray:
     """Torque the motor applies to the output through the spring, N*m."""
     return k_spring * (np.asarray(motor, dtype=float) - np.asarray(output, dtype=float))
+
+
+def sea_torque(motor, output, motor_rate, output_rate, k_spring: float, damping: float) -> np.ndarray:
+    """Torque the series-elastic element applies to the output, N*m:
+    k (motor - output) + c (motor_rate - output_rate). The world's hot loop inlines this
+    very expression (tested bit-equal in tests/test_world_physics.py)."""
+    f = np.asarray
+    return k_spring * (f(motor, dtype=float) - f(output, dtype=float)) + damping * (
+        f(motor_rate, dtype=float) - f(output_rate, dtype=float))
 
 
 def motor_step(

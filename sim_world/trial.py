@@ -8,21 +8,26 @@ control tick: read encoders -> tau_ext per module -> ctrl.step -> motor commands
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field, asdict, replace
 from typing import Any
 
 import numpy as np
 
 from head_planner.body import active_joint_arc_lengths, active_joint_indices
+from sim_world.boards import DEFAULT_BOARD, board as named_board
 from sim_world.metrics import MetricParams
-from sim_world.geometry import place_body
+from sim_world.geometry import Pose, body_core, place_body
 from sim_world.params import RobotParams, WorldParams
-from sim_world.pegs import PegParams, body_fits, make_field, peg_field
+from sim_world.pegs import PegParams, peg_field, settle_pegs
 
 
 @dataclass(frozen=True)
 class TrialConfig:
-    """Everything that defines a trial; the same config gives the same numbers."""
+    """Everything that defines a trial; the same config gives the same numbers.
+
+    The default pegs and world are the "paper" board (sim_world.boards); `trial_config`
+    builds the config of a named board.
+    """
 
     controller: str = "amp-wave-phase"
     seed: int = 0
@@ -38,18 +43,21 @@ class TrialConfig:
     trajectory_rate: float = 20.0  # Hz of the stored mean-marker trajectory
     snapshot_period: float = 5.0  # s between stored body snapshots (for the plot)
     record_controller: bool = False  # ask the controller to keep its trace
-    #: the body starts relaxed in the nominal wave (paper's ωs,0 = 3π, A0 = π/4) at the
-    #: initial phase, so pegs lie in its bends from the start; or "straight"
-    initial_shape: str = "serpenoid"
+    #: the body starts relaxed in a serpenoid A sin(ωs s - φ0) whose amplitude and spatial
+    #: frequency are drawn uniformly within ± shape_spread (relative) of the nominal
+    #: A0 = π/4, ωs0 = 3π; the controllers start from the nominal wave at φ0
     initial_amplitude: float = np.pi / 4
     initial_omega_s: float = 3 * np.pi
+    shape_spread: float = 0.25
 
 
 @dataclass(frozen=True)
 class InitialConditions:
     center: tuple[float, float]  # m, mid-body start point (the field is centred at the origin)
-    heading: float  # rad, direction the head points
+    heading: float  # rad, direction the body's mean axis points (head forward)
     phase: float  # rad, initial phase handed to the controller
+    amplitude: float  # rad, of the initial body shape
+    omega_s: float  # rad per body length, of the initial body shape
 
 
 @dataclass
@@ -74,6 +82,12 @@ class TrialResult:
     snapshots: list = field(default_factory=list)  # [(t, markers (n_modules, 2))]
     controller_trace: dict | None = None
     unstable: bool = False  # stopped by the blow-up check (metrics.MetricParams.blowup_speed)
+    board: str | None = None  # the named board of the pegs and friction, None if custom
+    mu_peg: float = 0.0
+    outer_radius: float = 0.0  # m, the boundary the front half escapes through (outermost peg)
+    #: |tau_ext| of the active joints over every control tick, N*m (metrics.load_summary)
+    loads: dict = field(default_factory=dict)
+    excursions: dict | None = None  # ctrl.excursions() of a controller that has it
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON-able dict (lists, floats)."""
@@ -84,79 +98,72 @@ class TrialResult:
             "escaped": self.escaped, "jams": self.jams, "jammed_cycles": self.jammed_cycles,
             "unstable": self.unstable,
             "initial": asdict(self.initial),
-            "pegs": {"kind": self.pegs_kind, "radius": self.peg_radius,
-                     "field_radius": self.field_radius, "count": int(len(self.pegs_xy))},
+            "pegs": {"board": self.board, "kind": self.pegs_kind, "radius": self.peg_radius,
+                     "field_radius": self.field_radius, "outer_radius": self.outer_radius,
+                     "mu_peg": self.mu_peg, "count": int(len(self.pegs_xy))},
+            "loads": dict(self.loads),
+            "excursions": None if self.excursions is None else {k: float(v) for k, v in self.excursions.items()},
             "trajectory": {"t": self.trajectory_t.tolist(), "x": self.trajectory_xy[:, 0].tolist(),
                            "y": self.trajectory_xy[:, 1].tolist()},
         }
 
 
-#: draws of a start pose before a seed's field counts as having no room for the body
-MAX_PLACEMENT_DRAWS = 100_000
-
-
-def initial_conditions(config: TrialConfig, max_draws: int = MAX_PLACEMENT_DRAWS) -> InitialConditions:
-    """Random start from the seed: position within `position_jitter` of the centre, any heading, any phase.
-
-    "fit" placement: draws again (the same sequence for the same seed) until the relaxed
-    body lies `pegs.clearance` clear of every peg of the unchanged field, as the robot is
-    put down between the fixed pegs of a board; 100-1,400 draws on seeds 0-39. "clear":
-    the first draw, and build_world removes the pegs the body would touch.
-    """
+def initial_conditions(config: TrialConfig) -> InitialConditions:
+    """Random start from the seed alone: position within `position_jitter` of the centre,
+    any heading, any phase, and the body's amplitude and spatial frequency within
+    ± `shape_spread` of the nominal. The pegs make room for it (`build_world`)."""
     rng = np.random.default_rng([config.seed, 0x51A])
-    pegs, radius = None, 0.5 * config.robot.diameter
-    for _ in range(max_draws):
-        r, a = config.position_jitter * np.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * np.pi)
-        init = InitialConditions(center=(float(r * np.cos(a)), float(r * np.sin(a))),
-                                 heading=float(rng.uniform(0.0, 2.0 * np.pi)),
-                                 phase=float(rng.uniform(0.0, 2.0 * np.pi)))
-        if config.pegs.placement == "clear" or config.pegs.kind == "none":
-            return init
-        if pegs is None:
-            pegs = peg_field(config.pegs, config.seed, (0.0, 0.0), radius)
-        _, axis = place_body(config.robot, init.center, init.heading, initial_joint_angles(config, init))
-        if body_fits(pegs, axis, config.pegs, radius):
-            return init
-    raise ValueError(f"seed {config.seed}: no start pose among the {config.pegs.kind} pegs in "
-                     f"{max_draws} draws (spacing {config.pegs.spacing} m, clearance "
-                     f"{config.pegs.clearance} m); use a sparser field or placement 'clear'")
+    r, a = config.position_jitter * np.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * np.pi)
+    heading, phase = rng.uniform(0.0, 2.0 * np.pi), rng.uniform(0.0, 2.0 * np.pi)
+    amplitude, omega_s = config.shape_spread * rng.uniform(-1.0, 1.0, size=2)
+    return InitialConditions(center=(float(r * np.cos(a)), float(r * np.sin(a))), heading=float(heading),
+                             phase=float(phase), amplitude=float(config.initial_amplitude * (1.0 + amplitude)),
+                             omega_s=float(config.initial_omega_s * (1.0 + omega_s)))
 
 
-def trial_config(seed: int, pegs: str = "irregular", spacing: float | None = None, modules: int | None = None,
-                 **fields) -> TrialConfig:
-    """The TrialConfig of a run's flags (peg kind and spacing, module count), as every process builds it."""
-    peg_params = PegParams(kind=pegs) if spacing is None else PegParams(kind=pegs, spacing=spacing)
+def trial_config(seed: int, pegs: str | None = None, spacing: float | None = None, modules: int | None = None,
+                 board: str = DEFAULT_BOARD, **fields) -> TrialConfig:
+    """The TrialConfig of a run's flags, as every process builds it: the named board, its
+    peg kind and spacing overridden if given, the module count."""
+    chosen = named_board(board)
+    peg_params = chosen.pegs if pegs is None else replace(chosen.pegs, kind=pegs)
+    if spacing is not None:
+        peg_params = replace(peg_params, spacing=spacing)
     robot = RobotParams() if modules in (None, RobotParams().n_modules) else RobotParams(n_modules=modules)
-    return TrialConfig(seed=seed, pegs=peg_params, robot=robot, **fields)
+    return TrialConfig(seed=seed, pegs=peg_params, world=fields.pop("world", chosen.world), robot=robot, **fields)
 
 
-def start_phase(seed: int, pegs: str = "irregular", spacing: float | None = None, modules: int | None = None) -> float:
+def start_phase(seed: int, pegs: str | None = None, spacing: float | None = None, modules: int | None = None,
+                board: str = DEFAULT_BOARD) -> float:
     """The initial phase of a trial's start pose: what a launcher hands the head and the modules."""
-    return initial_conditions(trial_config(seed, pegs, spacing, modules)).phase
+    return initial_conditions(trial_config(seed, pegs, spacing, modules, board)).phase
 
 
 def initial_joint_angles(config: TrialConfig, init: InitialConditions) -> np.ndarray:
-    """Start pose: the nominal serpenoid at the initial phase, A0 sin(ωs0 s - φ0) on the yaw
-    joints (eq. 1 with Ωt(0) = φ0, the controllers' convention), or straight."""
+    """Start pose: the drawn serpenoid at the initial phase, A sin(ωs s - φ0) on the yaw
+    joints (eq. 1 with Ωt(0) = φ0, the controllers' convention), pitch joints straight."""
     robot = config.robot
     joints = np.zeros(robot.n_modules)
-    if config.initial_shape == "serpenoid":
-        s = active_joint_arc_lengths(robot.n_modules)
-        joints[active_joint_indices(robot.n_modules)] = config.initial_amplitude * np.sin(
-            config.initial_omega_s * s - init.phase)
-    elif config.initial_shape != "straight":
-        raise ValueError(f"initial_shape must be 'serpenoid' or 'straight', not {config.initial_shape!r}")
+    s = active_joint_arc_lengths(robot.n_modules)
+    joints[active_joint_indices(robot.n_modules)] = init.amplitude * np.sin(init.omega_s * s - init.phase)
     return joints
 
 
-def build_world(config: TrialConfig, init: InitialConditions, timers: dict | None = None):
-    """The world of a trial: relaxed body at the initial conditions among the pegs (cleared around it: "clear")."""
-    from sim_world.world import SnakeWorld  # PyBullet only here
-
+def start_pegs(config: TrialConfig, init: InitialConditions) -> tuple[Pose, np.ndarray]:
+    """The start pose and the pegs once the body is put down there (pegs.settle_pegs)."""
     robot = config.robot
     pose, axis = place_body(robot, init.center, init.heading, initial_joint_angles(config, init))
-    pegs = make_field(config.pegs, config.seed, (0.0, 0.0), axis, 0.5 * robot.diameter)
-    return SnakeWorld(robot, config.world, pose, pegs, config.pegs.radius, seed=config.seed, timers=timers)
+    radius = 0.5 * robot.diameter
+    pegs = peg_field(config.pegs, config.seed, (0.0, 0.0), radius)
+    return pose, settle_pegs(pegs, body_core(axis, radius), radius, config.pegs.radius)
+
+
+def build_world(config: TrialConfig, init: InitialConditions, timers: dict | None = None):
+    """The world of a trial: the relaxed body at the initial conditions among the settled pegs."""
+    from sim_world.world import SnakeWorld  # PyBullet only here
+
+    pose, pegs = start_pegs(config, init)
+    return SnakeWorld(config.robot, config.world, pose, pegs, config.pegs.radius, seed=config.seed, timers=timers)
 
 
 def make_named_controller(config: TrialConfig, init: InitialConditions):
@@ -169,7 +176,8 @@ def make_named_controller(config: TrialConfig, init: InitialConditions):
 
 
 def run_trial(config: TrialConfig, controller=None, timers: dict | None = None) -> TrialResult:
-    """Run one trial to its time limit or until the front half has left the pegs.
+    """Run one trial to its time limit or until the front half has left the pegs'
+    outer boundary (loop.run_loop).
 
     `controller` defaults to `make_controller(config.controller, ...)`; any object with
     `omega_t` and `step(angles, torques, t, dt)` will do. `timers`, if given, collects
@@ -189,4 +197,6 @@ def run_trial(config: TrialConfig, controller=None, timers: dict | None = None) 
     result = run_loop(config, init, source, ctrl.omega_t, timers=timers, wall0=wall0)
     if config.record_controller and hasattr(ctrl, "trace"):
         result.controller_trace = ctrl.trace()
+    excursions = getattr(ctrl, "excursions", None)
+    result.excursions = excursions() if callable(excursions) else None
     return result

@@ -2,8 +2,11 @@
 commands, step. One `BulletClient(DIRECT)` per world, no globals.
 
 Per physics step, in this order (so a module that computes k (motor - output) from
-noise-free encoders at a control tick gets exactly the torque the physics then applies):
-  1. torque = k (motor - output) from the current state, applied to every joint;
+noise-free encoders at a control tick gets exactly the spring part of the torque the
+physics then applies; the damping part it does not see, as on the robot):
+  1. torque = k (motor - output) + c (motor_rate - output_rate) from the current state
+     (`sea.sea_torque`: the motor's slew over the last step, the joint velocity),
+     applied to every joint;
   2. ground friction (the sleeve) and the board's vertical support, applied to every
      piece at its centre of mass;
   3. stepSimulation;
@@ -118,7 +121,8 @@ class SnakeWorld:
         self.active_pegs: dict[int, int] = {}  # peg index -> PyBullet body id
         self._cmd = [0.0] * n
         # hot-loop constants, computed exactly as sea.motor_step and friction.coulomb_friction do
-        self._k = robot.k_spring
+        self._k, self._c = robot.k_spring, robot.spring_damping
+        self._dt = world.physics_dt
         self._reach = robot.max_speed * world.physics_dt  # motor travel per step
         self._slack = robot.peak_torque / robot.k_spring  # motor-output deflection at peak torque
         self._eps2 = world.friction_eps * world.friction_eps
@@ -129,6 +133,7 @@ class SnakeWorld:
         self._bind(c._client, timers)
         self._read_state()
         self._motor = list(self._output)
+        self._motor_rate = [0.0] * n  # rad/s, the motors' slew over the last physics step
         self.last_applied_torque = [0.0] * n
         self._refresh_pegs()
 
@@ -172,7 +177,8 @@ class SnakeWorld:
     def _read_state(self) -> None:
         """Cache joint angles, piece positions and velocities after a physics step (lists: hot loop)."""
         body, cid = self.body, self._cid
-        self._output = [j[0] for j in self._get_joints(body, self._joints, cid)]
+        states = self._get_joints(body, self._joints, cid)
+        self._output, self._output_rate = [j[0] for j in states], [j[1] for j in states]
         self._links = links = self._get_links(body, self._joints, 1, 0, cid)
         com = [link[0] for link in links]
         com.insert(0, self._get_base_pos(body, cid)[0])
@@ -233,15 +239,17 @@ class SnakeWorld:
         get_joints, get_links, get_base_pos, get_base_vel = (
             self._get_joints, self._get_links, self._get_base_pos, self._get_base_vel)
         torque_mode, sqrt = pybullet.TORQUE_CONTROL, math.sqrt
-        k, reach, slack, eps2 = self._k, self._reach, self._slack, self._eps2
+        k, c, dt, reach, slack, eps2 = self._k, self._c, self._dt, self._reach, self._slack, self._eps2
         back = -reach
         consts = self._piece_consts if self._model_ground else ()
         disturbance = list(self._disturbance.items())
         cmd, motor, output, com, vel = self._cmd, self._motor, self._output, self._com, self._vel
+        motor_rate, output_rate = self._motor_rate, self._output_rate
         for _ in range(n_steps):
-            # 1. the spring: torque = k (motor - output), the value a module computes from
-            # noise-free encoders (bit-exact)
-            torque = [k * (m - o) for m, o in zip(motor, output)]
+            # 1. the SEA (sea.sea_torque, inlined and tested equal): k (motor - output), the
+            # value a module computes from noise-free encoders (bit-exact), plus the damping
+            torque = [k * (m - o) + c * (mr - orate)
+                      for m, o, mr, orate in zip(motor, output, motor_rate, output_rate)]
             set_joints(body, joints, torque_mode, forces=torque, physicsClientId=cid)
             # 2. the sleeve and the board (sim_world.friction.coulomb_friction, inlined and
             # tested equal), at each piece's centre of mass
@@ -254,20 +262,24 @@ class SnakeWorld:
             step(cid)
             # 4. read back, then the motors (sea.motor_step, inlined and tested equal): slew
             # towards the command at most `reach`, then clamp to output +- peak torque / k
-            output = [j[0] for j in get_joints(body, joints, cid)]
+            states = get_joints(body, joints, cid)
+            output, output_rate = [j[0] for j in states], [j[1] for j in states]
             links = get_links(body, joints, 1, 0, cid)
             com = [link[0] for link in links]
             com.insert(0, get_base_pos(body, cid)[0])
             vel = [link[6] for link in links]
             vel.insert(0, get_base_vel(body, cid)[0])
-            motor = [high if wanted > high else low if wanted < low else wanted
-                     for m, c, o in zip(motor, cmd, output)
-                     for move in (c - m,)
+            moved = [high if wanted > high else low if wanted < low else wanted
+                     for m, target, o in zip(motor, cmd, output)
+                     for move in (target - m,)
                      for wanted in (m + (reach if move > reach else back if move < back else move),)
                      for high, low in ((o + slack, o - slack),)]
+            motor_rate = [(new - m) / dt for new, m in zip(moved, motor)]
+            motor = moved
         self._steps += n_steps
         self.last_applied_torque = torque
         self._motor, self._output, self._links, self._com, self._vel = motor, output, links, com, vel
+        self._motor_rate, self._output_rate = motor_rate, output_rate
 
     # ---- ground truth for the trial runner (motion capture) and tests --------------
     def marker_positions(self) -> np.ndarray:

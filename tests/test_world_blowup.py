@@ -57,8 +57,7 @@ def free_motion(controller: str, seconds: float = 3.0) -> tuple[float, float]:
 @pytest.mark.parametrize("controller", CONTROLLER_NAMES)
 def test_every_controller_is_calm_in_free_space(controller):
     # The admittance loop closes through the SEA spring: gains too light for it make the body
-    # flail at 3-4 m/s with the motors at their 7 N*m limit before any peg is touched (seen
-    # with the first tuned amplitude gains, and the cause of most "unstable" trials).
+    # flail at 3-4 m/s with the motors at their 7 N*m limit before any peg is touched.
     # The open-loop serpenoid peaks at 0.3 m/s and 0.5 N*m here.
     speed, torque = free_motion(controller)
     assert speed < 1.0 and torque < 2.0, (controller, speed, torque)

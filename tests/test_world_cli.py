@@ -20,6 +20,7 @@ def test_unknown_controller_is_a_clear_error(capsys):
 @pytest.mark.parametrize("argv", [
     ["--seed", "1"],  # no controller
     ["--controller", "serpenoid", "--pegs", "zigzag"],
+    ["--controller", "serpenoid", "--board", "cork"],
     ["--controller", "serpenoid", "--duration", "-3"],
     ["--controller", "serpenoid", "--spacing", "0"],
     ["--controller", "serpenoid", "--seed", "one"],
@@ -49,6 +50,19 @@ def test_trial_writes_json_and_plot(tmp_path, capsys):
     assert len(data["trajectory"]["x"]) == len(data["trajectory"]["t"]) > 30  # 20 Hz
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "cycles/m" in capsys.readouterr().out
+
+
+def test_trial_runs_on_a_named_board_with_overrides(tmp_path):
+    out = tmp_path / "s.json"
+    assert trial_main(["--controller", "serpenoid", "--seed", "2", "--duration", "1", "--board", "slick",
+                       "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["pegs"]["board"] == "slick" and data["pegs"]["mu_peg"] == 0.02 and data["pegs"]["field_radius"] == 1.5
+    assert set(data["loads"]) == {"mean_abs_torque", "p95_abs_torque", "max_abs_torque"}
+    assert trial_main(["--controller", "serpenoid", "--seed", "2", "--duration", "1", "--board", "regular",
+                       "--spacing", "0.3", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["pegs"]["board"] is None and data["pegs"]["kind"] == "hex"  # overridden: a custom board
 
 
 def test_bench_world_reports_real_time_factor_and_breakdown(capsys):

@@ -1,4 +1,4 @@
-"""The SEA joints in PyBullet: spring law, torque sign, limits, stability, planarity."""
+"""The SEA joints in PyBullet: spring and damper law, torque sign, limits, stability, planarity."""
 import dataclasses
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 from sim_world.geometry import Pose
 from sim_world.params import RobotParams, WorldParams
-from sim_world.sea import sea_external_torque
+from sim_world.sea import sea_external_torque, sea_torque, spring_torque
 from sim_world.world import SnakeWorld
 
 EXACT = RobotParams(encoder_resolution=0.0, encoder_noise=0.0)
@@ -24,20 +24,35 @@ def _serpenoid(t):
     return cmd
 
 
-def test_measured_torque_is_the_spring_law_that_the_world_applies():
+def test_the_world_applies_sea_torque_to_the_bit_and_the_encoders_see_its_spring_part():
+    assert EXACT.spring_damping > 0
     with _world() as w:
-        checked = 0
+        checked = damped = 0
         for tick in range(400):
             enc = w.read_encoders()
             measured = sea_external_torque(enc.motor, enc.output, EXACT.k_spring)
             w.write_motor_commands(_serpenoid(enc.t))
-            w.substep()  # the first physics step after the read applies exactly -tau_ext
+            state = [list(x) for x in (w._motor, w._output, w._motor_rate, w._output_rate)]
+            w.substep()  # the first physics step after the read applies exactly -tau_ext + damping
             applied = np.array(w.last_applied_torque)
-            np.testing.assert_array_equal(applied, -measured)
+            np.testing.assert_array_equal(applied, sea_torque(*state, EXACT.k_spring, EXACT.spring_damping))
+            np.testing.assert_array_equal(spring_torque(state[0], state[1], EXACT.k_spring), -measured)
             checked += np.count_nonzero(np.abs(applied) > 0.05)
+            damped += np.count_nonzero(np.abs(applied + measured) > 1e-3)
             for _ in range(3):
                 w.substep()
-        assert checked > 100  # the gait loads the springs: this is not a comparison of zeros
+        assert checked > 100 and damped > 100  # the gait loads the springs and moves the joints
+
+
+def test_without_damping_the_world_applies_exactly_minus_tau_ext():
+    robot = dataclasses.replace(EXACT, spring_damping=0.0)
+    with _world(robot=robot) as w:
+        for tick in range(50):
+            enc = w.read_encoders()
+            w.write_motor_commands(_serpenoid(enc.t))
+            w.substep()
+            np.testing.assert_array_equal(w.last_applied_torque, -sea_external_torque(enc.motor, enc.output, 20.0))
+            w.step(0.00375)
 
 
 def test_the_physics_accelerates_the_joints_by_exactly_the_spring_torque():
@@ -70,7 +85,7 @@ def _caged_tail(peg_side: float, command: float):
         w.write_motor_commands(cmd)
         for _ in range(800):  # 1 s
             w.substep()
-            history.append(-w.last_applied_torque[16])  # tau_ext seen at the next read
+            history.append(sea_external_torque(w.motor, w.output, EXACT.k_spring)[16])  # the next read's
     return np.array(history)
 
 
@@ -130,7 +145,7 @@ def test_the_world_moves_each_motor_exactly_as_sea_motor_step():
 
     regimes = set()
     with _world() as w:
-        w.set_disturbance(4, (0.0, -60.0, 0.0))  # drives joints near the head beyond peak torque
+        w.set_disturbance(4, (0.0, -100.0, 0.0))  # drives joints near the head beyond peak torque
         for i in range(600):
             if i % 150 == 0:
                 w.write_motor_commands(_serpenoid(w.t) * (2.0 if i % 300 else 0.01))
@@ -146,30 +161,40 @@ def test_the_world_moves_each_motor_exactly_as_sea_motor_step():
     assert regimes == {"torque", "speed", "reached"}
 
 
-def _oscillation(dt: float) -> float:
-    """Undamped free vibration (no friction, no torque cap) from small random spring
-    deflections: the largest deflection in 1 s over the largest at the start."""
+def _oscillation(dt: float, damping: float = 0.0, last: bool = False) -> float:
+    """Free vibration (no friction, no torque cap) from small random spring deflections:
+    the largest deflection in 1 s (or in its last 0.1 s) over the largest at the start."""
     rng = np.random.default_rng(0)
     joints = np.where(np.arange(18) % 2 == 0, rng.uniform(-0.01, 0.01, 18), 0.0)
-    robot = dataclasses.replace(EXACT, peak_torque=1e3)  # the cap would hide a blow-up
+    robot = dataclasses.replace(EXACT, peak_torque=1e3, spring_damping=damping)  # the cap would hide a blow-up
     world = dataclasses.replace(WorldParams(), physics_dt=dt, mu_ground=0.0)
     with _world(robot=robot, world=world, joints=joints) as w:
         w._motor = [0.0] * 18  # motors at 0: every yaw spring starts deflected
         w.write_motor_commands(np.zeros(18))
         start = np.max(np.abs(joints))
-        worst = start
-        for _ in range(int(round(1.0 / dt))):
+        worst = 0.0 if last else start
+        n = int(round(1.0 / dt))
+        for i in range(n):
             w.substep()
-            worst = max(worst, float(np.max(np.abs(w.motor - w.output))))
+            if not last or i >= n - int(round(0.1 / dt)):
+                worst = max(worst, float(np.max(np.abs(w.motor - w.output))))
         return worst / start
 
 
-def test_spring_is_stable_at_the_physics_step_with_margin_and_unstable_past_it():
-    # measured: 1.3 at dt and 1.6 dt, 1.7 at 2 dt, 14 at 2.2 dt, 38 at 2.6 dt
+def test_the_undamped_spring_is_stable_at_the_physics_step_with_margin_and_unstable_past_it():
+    # measured: 1.5 at dt, 1.45 at 1.3 dt, 1.5 at 1.6 dt, 1.8 at 2 dt, 41 at 2.6 dt
     dt = WorldParams().physics_dt
     assert _oscillation(dt) < 2.0
     assert _oscillation(1.6 * dt) < 2.0  # margin
     assert _oscillation(2.6 * dt) > 5.0  # the explicit spring does blow up: the test can fail
+
+
+def test_the_damped_spring_rings_down_at_the_physics_step_with_margin():
+    # measured (c = 0.015): 1.09 at dt and 1.45 dt, 12 at 1.6 dt; c = 0.03 blows up at 1.3 dt
+    dt, c = WorldParams().physics_dt, RobotParams().spring_damping
+    assert _oscillation(dt, c) < 1.2 and _oscillation(dt, c, last=True) < 0.6  # decays
+    assert _oscillation(1.4 * dt, c) < 1.2  # margin
+    assert _oscillation(dt, 0.05) > 5.0  # explicit damping has a limit too: the test can fail
 
 
 def test_body_stays_in_the_plane_among_pegs():

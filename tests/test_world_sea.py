@@ -5,7 +5,7 @@ from hypothesis import strategies as st
 
 from sim_world.friction import coulomb_friction
 from sim_world.params import RobotParams
-from sim_world.sea import motor_step, read_encoder, sea_external_torque, spring_torque
+from sim_world.sea import motor_step, read_encoder, sea_external_torque, sea_torque, spring_torque
 
 R = RobotParams()
 angles = st.floats(-1.6, 1.6, allow_nan=False)
@@ -16,6 +16,18 @@ def test_external_torque_is_minus_the_spring_torque():
     np.testing.assert_array_equal(sea_external_torque(motor, output, 20.0), -spring_torque(motor, output, 20.0))
     # the environment pushed the joint towards +: output ahead of the motor, tau_ext > 0
     assert sea_external_torque(0.0, 0.1, 20.0) > 0
+
+
+def test_the_sea_torque_is_the_spring_plus_a_damper_on_its_rate():
+    motor, output = np.array([0.1, -0.2, 0.0]), np.array([0.3, -0.1, 0.0])
+    np.testing.assert_array_equal(sea_torque(motor, output, [1.0, 2.0, 3.0], [0.5, 2.0, -1.0], 20.0, 0.0),
+                                  spring_torque(motor, output, 20.0))
+    damped = sea_torque(motor, output, [1.0, 2.0, 3.0], [0.5, 2.0, -1.0], 20.0, 0.02)
+    np.testing.assert_allclose(damped - spring_torque(motor, output, 20.0), [0.01, 0.0, 0.08], atol=1e-15)
+    # the output running ahead of the motor is held back: the damper opposes the spring's rate
+    assert sea_torque(0.0, 0.0, 0.0, 1.0, 20.0, 0.02) < 0
+    # the encoders see only the deflection
+    assert sea_external_torque(0.1, 0.3, 20.0) == -spring_torque(0.1, 0.3, 20.0)
 
 
 @settings(max_examples=300, deadline=None)

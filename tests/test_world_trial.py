@@ -1,4 +1,4 @@
-"""Trials: sleeve premise, progress among pegs, determinism, the controller API, metrics."""
+"""Trials: sleeve premise, progress among pegs, the start, determinism, the controller API, loads, metrics."""
 import dataclasses
 
 import numpy as np
@@ -8,7 +8,8 @@ from head_planner.controller import make_controller
 from sim_world.metrics import MetricParams, arc_length, jam_runs, smooth_path
 from sim_world.params import RobotParams, body_length
 from sim_world.pegs import PegParams
-from sim_world.trial import TrialConfig, initial_conditions, run_trial
+from sim_world.trial import TrialConfig, initial_conditions, make_named_controller, run_trial, start_phase, \
+    trial_config
 
 BODY = body_length(RobotParams())
 
@@ -22,8 +23,8 @@ def test_without_pegs_the_serpenoid_makes_almost_no_progress():
     assert net / BODY / result.cycles < 0.05
 
 
-def test_among_irregular_pegs_the_serpenoid_progresses_on_most_seeds():
-    results = [run_trial(TrialConfig(controller="serpenoid", seed=s, duration=20.0)) for s in range(6)]
+def test_on_the_slick_board_the_serpenoid_glides():
+    results = [run_trial(trial_config(s, board="slick", controller="serpenoid", duration=20.0)) for s in range(6)]
     progressed = [r.seed for r in results if r.escaped or r.cycles_per_meter < 5.0]
     assert len(progressed) >= 4, [(r.seed, round(r.cycles_per_meter, 2)) for r in results]
     gliders = [r for r in results if r.escaped]
@@ -41,6 +42,79 @@ def test_same_seed_same_trial_to_the_last_digit():
     assert numbers(run_trial(config)) == numbers(run_trial(config))
     other = numbers(run_trial(dataclasses.replace(config, seed=6)))
     assert other["trajectory"] != numbers(run_trial(config))["trajectory"]
+
+
+def test_the_start_is_randomized_in_pose_phase_and_shape_and_not_fitted_to_the_pegs():
+    inits = [initial_conditions(TrialConfig(seed=s)) for s in range(40)]
+    a0, w0 = np.pi / 4, 3 * np.pi
+    assert all(np.hypot(*i.center) <= 0.05 for i in inits)
+    for values, nominal in (([i.amplitude for i in inits], a0), ([i.omega_s for i in inits], w0)):
+        assert min(values) >= 0.75 * nominal and max(values) <= 1.25 * nominal
+        assert min(values) < 0.85 * nominal and max(values) > 1.15 * nominal  # off-nominal starts
+    assert np.ptp([i.phase for i in inits]) > 5.0 and np.ptp([i.heading for i in inits]) > 5.0
+    # the seed alone draws the start: every board gets the same one, the launcher the same phase
+    for name in ("slick", "regular"):
+        assert initial_conditions(trial_config(7, board=name)) == initial_conditions(TrialConfig(seed=7))
+        assert start_phase(7, board=name) == inits[7].phase
+
+
+def test_the_settled_pegs_touch_but_never_penetrate_the_body_in_the_physics():
+    from sim_world.trial import build_world
+
+    touching = 0
+    for seed in range(3):
+        config = TrialConfig(seed=seed)
+        with build_world(config, initial_conditions(config)) as world:
+            client = world._client
+            gaps = [p[8] for peg in world.active_pegs.values() for p in client.getClosestPoints(world.body, peg, 0.01)]
+        assert min(gaps) >= 0.0
+        touching += sum(g < 1e-4 for g in gaps)
+    assert touching >= 2
+
+
+def test_a_trial_ends_when_the_front_half_leaves_the_outermost_peg():
+    result = run_trial(trial_config(4, board="slick", controller="serpenoid", duration=20.0))
+    assert result.escaped and result.sim_time_s < 20.0
+    assert result.outer_radius == pytest.approx(np.hypot(*result.pegs_xy.T).max())
+    front = result.snapshots[-1][1][: RobotParams().n_modules // 2]
+    assert np.all(np.hypot(*front.T) > result.outer_radius)
+    assert TrialConfig().duration == 120.0  # or at 2 minutes
+
+
+def test_trial_config_builds_named_boards_with_overrides():
+    assert trial_config(1).pegs == PegParams() and trial_config(1, board="slick").world.mu_peg == 0.02
+    hex_slick = trial_config(1, "hex", 0.3, board="slick")
+    assert (hex_slick.pegs.kind, hex_slick.pegs.spacing, hex_slick.world.mu_peg) == ("hex", 0.3, 0.02)
+    with pytest.raises(ValueError, match="unknown board"):
+        trial_config(1, board="cork")
+
+
+class Excursive:
+    """A real controller with an excursions() report."""
+
+    def __init__(self, inner):
+        self._inner, self.omega_t, self.step = inner, inner.omega_t, inner.step
+
+    def excursions(self):
+        return {"amplitude_min": 0.5, "amplitude_max": 1.0, "omega_s_min": 8.0, "omega_s_max": 10.0,
+                "phase_deviation_max": 0.1}
+
+
+def test_the_result_reports_the_loads_on_the_joints_and_the_controllers_excursions():
+    config = TrialConfig(controller="serpenoid", seed=1, duration=3.0)
+    plain = run_trial(config)
+    loads = plain.to_json()["loads"]
+    assert set(loads) == {"mean_abs_torque", "p95_abs_torque", "max_abs_torque"}
+    assert 0.0 < loads["mean_abs_torque"] <= loads["p95_abs_torque"] <= loads["max_abs_torque"]
+    assert loads["max_abs_torque"] <= RobotParams().peak_torque + 0.01
+    expected = getattr(make_named_controller(config, initial_conditions(config)), "excursions", None)
+    assert (plain.to_json()["excursions"] is None) == (expected is None)
+    init = initial_conditions(config)
+    ctrl = Excursive(make_named_controller(config, init))
+    out = run_trial(config, controller=ctrl).to_json()
+    assert out["excursions"] == ctrl.excursions() and out["loads"] == loads
+    assert out["pegs"]["board"] == "paper" and out["pegs"]["mu_peg"] == 0.25
+    assert out["initial"]["amplitude"] == init.amplitude
 
 
 class StepOnly:
