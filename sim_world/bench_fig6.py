@@ -1,27 +1,181 @@
-"""`snake bench fig6` and `snake bench spacing`: the paper's peg-array comparison (Fig. 6) and
+"""`snake bench fig6` and `snake bench spacing`: the paper's peg-board comparison (Fig. 6) and
 the regular-array sweep it leaves to future work.
 
 Every controller runs on the same seeds (the same pegs and initial conditions), in
 worker processes (spawned, one PyBullet client each). Evaluation seeds start at
-10000; seeds 0-999 are for tuning (README, "Tuning").
+10000; seeds below 10000 are for tuning (`snake bench tune`), and no study sees these.
+The statistics (bootstrap intervals, Wilson intervals, the targets) are pure functions
+of the trials' JSON.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import json
 import math
 import multiprocessing
+import shlex
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
+from typing import Callable, Iterator, NamedTuple, TextIO
 
 import numpy as np
 
 FIG6_CONTROLLERS = ("cpg-central", "cpg-decentral", "serpenoid", "amp", "amp-wave", "amp-wave-phase",
                     "central", "decentral")
+CPG_CONTROLLERS = ("cpg-central", "cpg-decentral")
 EVALUATION_SEED = 10_000
+DEFAULT_BOARD = "paper"
+BOOTSTRAP_RESAMPLES = 10_000
+BOOTSTRAP_SEED = 0
+LEVEL = 0.95
 
+
+# --------------------------------------------------------------------------- boards
+
+def board_names() -> tuple[str, ...]:
+    """The named boards of sim_world.boards ("paper" alone while that module is absent)."""
+    try:
+        from sim_world.boards import BOARD_NAMES
+    except ImportError:
+        return (DEFAULT_BOARD,)
+    return tuple(BOARD_NAMES)
+
+
+def board_params(name: str):
+    """(PegParams, WorldParams) of a named board; the defaults are the "paper" board."""
+    try:
+        from sim_world.boards import board
+    except ImportError:
+        if name != DEFAULT_BOARD:
+            raise ValueError(f"board {name!r} needs sim_world.boards, which is not installed here") from None
+        from sim_world.params import WorldParams
+        from sim_world.pegs import PegParams
+        return PegParams(), WorldParams()
+    made = board(name)
+    if isinstance(made, tuple):
+        return made
+    return made.pegs, made.world
+
+
+# --------------------------------------------------------------------------- workers
+
+class Job(NamedTuple):
+    """One trial: controller, seed and time limit on a board; `pegs` replaces PegParams fields."""
+
+    controller: str
+    seed: int
+    duration: float
+    board: str = DEFAULT_BOARD
+    pegs: dict | None = None
+    overrides: dict | None = None
+
+
+def board_config(controller: str, seed: int, duration: float, board: str = DEFAULT_BOARD,
+                 pegs: dict | None = None, overrides: dict | None = None, **fields):
+    """The TrialConfig of a trial on a named board; `pegs` replaces fields of the board's PegParams."""
+    from sim_world.trial import TrialConfig
+
+    peg_params, world = board_params(board)
+    if pegs:
+        peg_params = dataclasses.replace(peg_params, **pegs)
+    if "board" in {f.name for f in dataclasses.fields(TrialConfig)}:
+        fields["board"] = board
+    return TrialConfig(controller=controller, seed=seed, duration=duration, pegs=peg_params, world=world,
+                       overrides=overrides, **fields)
+
+
+def _run_one(job: Job) -> dict:
+    """Worker: one trial, its JSON and the few extra figures the bench needs."""
+    from sim_world.trial import run_trial
+
+    config = board_config(*job)
+    result = run_trial(config)
+    out = result.to_json()
+    out["pegs_xy"] = result.pegs_xy.tolist()
+    out["spacing"] = config.pegs.spacing
+    out["board"] = job.board
+    return out
+
+
+class Progress:
+    """Progress of `total` trials on `stream`: a bar redrawn in place on a terminal, else a
+    plain line every `every_fraction` of the work or `every_seconds`, whichever comes first."""
+
+    def __init__(self, total: int, stream: TextIO | None = None, label: str = "trials",
+                 every_fraction: float = 0.1, every_seconds: float = 30.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.total, self.label, self.clock = total, label, clock
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every_fraction, self.every_seconds = every_fraction, every_seconds
+        self.started = self.last_time = clock()
+        self.last_done = 0
+
+    def _eta(self, done: int, elapsed: float) -> str:
+        return f"{elapsed / done * (self.total - done):.0f} s" if done else "?"
+
+    def update(self, done: int, note: str = "") -> None:
+        now = self.clock()
+        elapsed = now - self.started
+        if self.tty:
+            width = 30
+            filled = int(width * done / max(self.total, 1))
+            self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
+                              f"{elapsed:5.0f} s elapsed, eta {self._eta(done, elapsed):>6s} {note[:30]:30s}")
+            if done >= self.total:
+                self.stream.write("\n")
+        else:
+            step = max(1, math.ceil(self.every_fraction * self.total))
+            due = (done >= self.total or done - self.last_done >= step
+                   or (done > self.last_done and now - self.last_time >= self.every_seconds))
+            if not due:
+                return
+            self.stream.write(f"{done}/{self.total} {self.label} ({100 * done / max(self.total, 1):.0f} %), "
+                              f"{elapsed:.0f} s elapsed, eta {self._eta(done, elapsed)}\n")
+            self.last_done, self.last_time = done, now
+        self.stream.flush()
+
+
+@contextlib.contextmanager
+def worker_pool(n_workers: int) -> Iterator[object | None]:
+    """A pool of n_workers spawned processes (None for one worker: trials run in this process)."""
+    if n_workers <= 1:
+        yield None
+        return
+    with multiprocessing.get_context("spawn").Pool(n_workers) as pool:
+        yield pool
+
+
+def run_jobs(jobs: list[Job], n_workers: int, pool=None, show_progress: bool = True) -> list[dict]:
+    """Run trials on `pool` (or a pool of n_workers made here); results in job order."""
+    if pool is None and n_workers > 1:
+        with worker_pool(n_workers) as made:
+            return run_jobs(jobs, n_workers, made, show_progress)
+    bar = Progress(len(jobs)) if show_progress else None
+    results: list[dict | None] = [None] * len(jobs)
+    if pool is None:
+        for i, job in enumerate(jobs):
+            results[i] = _run_one(job)
+            if bar:
+                bar.update(i + 1, f"{job.controller} {job.seed}")
+        return results
+    pending = {pool.apply_async(_run_one, (job,)): i for i, job in enumerate(jobs)}
+    done = 0
+    while pending:
+        for handle in [h for h in pending if h.ready()]:
+            i = pending.pop(handle)
+            results[i] = handle.get()
+            done += 1
+            if bar:
+                bar.update(done, f"{jobs[i].controller} {jobs[i].seed}")
+        time.sleep(0.05)
+    return results
+
+
+# --------------------------------------------------------------------------- statistics
 
 def bessel_j0(x: float) -> float:
     """J0 by its power series (|x| < 3 here), to keep scipy off the dependency list."""
@@ -39,92 +193,268 @@ def slip_free_cycles_per_meter(body_length: float, omega_s: float, winding_angle
     return 1.0 / (wavelength * bessel_j0(winding_angle))
 
 
-def _run_one(job: tuple) -> dict:
-    """Worker: one trial, its JSON and the few extra figures the bench needs."""
-    controller, seed, duration, pegs, overrides = job
-    from sim_world.trial import TrialConfig, run_trial
-
-    config = TrialConfig(controller=controller, seed=seed, duration=duration, overrides=overrides)
-    if pegs is not None:
-        config = replace(config, pegs=replace(config.pegs, **pegs))
-    result = run_trial(config)
-    out = result.to_json()
-    out["pegs_xy"] = result.pegs_xy.tolist()
-    out["spacing"] = config.pegs.spacing
-    return out
+def standard_error(values) -> float:
+    """Standard error of the mean (nan below two values)."""
+    x = np.asarray(values, dtype=float)
+    return float(x.std(ddof=1) / math.sqrt(len(x))) if len(x) > 1 else float("nan")
 
 
-def progress(done: int, total: int, started: float, label: str = "") -> None:
-    width = 30
-    filled = int(width * done / max(total, 1))
-    elapsed = time.monotonic() - started
-    eta = elapsed / done * (total - done) if done else float("nan")
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
-                     f"{elapsed:5.0f} s elapsed, eta {eta:4.0f} s {label[:30]:30s}")
-    sys.stderr.flush()
-    if done == total:
-        sys.stderr.write("\n")
+def _percentiles(samples: np.ndarray, level: float) -> tuple[float, float]:
+    tail = 100 * (1 - level) / 2
+    lo, hi = np.nanpercentile(samples, [tail, 100 - tail])
+    return float(lo), float(hi)
 
 
-def run_jobs(jobs: list[tuple], n_workers: int) -> list[dict]:
-    """Run trials on n_workers spawned processes with a progress bar; results in job order."""
-    started = time.monotonic()
-    results: list[dict | None] = [None] * len(jobs)
-    progress(0, len(jobs), started)
-    if n_workers <= 1:
-        for i, job in enumerate(jobs):
-            results[i] = _run_one(job)
-            progress(i + 1, len(jobs), started, f"{job[0]} {job[1]}")
-        return results
-    with multiprocessing.get_context("spawn").Pool(n_workers) as pool:
-        pending = {pool.apply_async(_run_one, (job,)): i for i, job in enumerate(jobs)}
-        done = 0
-        while pending:
-            for handle in [h for h in pending if h.ready()]:
-                i = pending.pop(handle)
-                results[i] = handle.get()
-                done += 1
-                progress(done, len(jobs), started, f"{jobs[i][0]} {jobs[i][1]}")
-            time.sleep(0.05)
-    return results
+def bootstrap_mean_ci(values, resamples: int = BOOTSTRAP_RESAMPLES, level: float = LEVEL,
+                      seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean (seeded, so the same values give the same interval)."""
+    x = np.asarray(values, dtype=float)
+    if len(x) == 0:
+        return float("nan"), float("nan")
+    idx = np.random.default_rng(seed).integers(0, len(x), size=(resamples, len(x)))
+    return _percentiles(x[idx].mean(axis=1), level)
 
 
-def summarize(results: list[dict], controllers: list[str], floor: float) -> list[dict]:
-    """Per controller: mean and standard error of cycles per metre, escapes, jams, ratio to the floor."""
+def _mean(x: np.ndarray) -> np.ndarray:
+    return x.mean(axis=-1)
+
+
+def _std(x: np.ndarray) -> np.ndarray:
+    return x.std(axis=-1, ddof=1)
+
+
+def paired_ratio_ci(a, b, statistic: Callable[[np.ndarray], np.ndarray] = _mean,
+                    resamples: int = BOOTSTRAP_RESAMPLES, level: float = LEVEL,
+                    seed: int = BOOTSTRAP_SEED) -> tuple[float, float, float]:
+    """(ratio, lo, hi): statistic(a) / statistic(b) and its paired percentile bootstrap interval.
+
+    a[i] and b[i] are one seed's values; a resample draws seeds, keeping the pairs.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if len(a) != len(b) or len(a) == 0:
+        raise ValueError(f"paired samples need the same positive length, got {len(a)} and {len(b)}")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = float(statistic(a) / statistic(b))
+        idx = np.random.default_rng(seed).integers(0, len(a), size=(resamples, len(a)))
+        lo, hi = _percentiles(statistic(a[idx]) / statistic(b[idx]), level)
+    return ratio, lo, hi
+
+
+def wilson_interval(successes: int, n: int, level: float = LEVEL) -> tuple[float, float]:
+    """Wilson score interval of a binomial rate (two-sided, `level` in 0.90, 0.95, 0.99)."""
+    if n <= 0:
+        return float("nan"), float("nan")
+    z = {0.90: 1.6448536, 0.95: 1.9599640, 0.99: 2.5758293}[round(level, 2)]
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def least_successes(n: int, threshold: float, level: float = LEVEL) -> int | None:
+    """Fewest successes of n whose Wilson interval lies at or above `threshold` (None: no count does)."""
+    return next((k for k in range(n + 1) if wilson_interval(k, n, level)[0] >= threshold), None)
+
+
+def _excursions(mine: list[dict]) -> dict | None:
+    ex = [r["excursions"] for r in mine if r.get("excursions")]
+    if not ex:
+        return None
+    return {"amplitude_min": min(e["amplitude_min"] for e in ex), "amplitude_max": max(e["amplitude_max"] for e in ex),
+            "omega_s_min": min(e["omega_s_min"] for e in ex), "omega_s_max": max(e["omega_s_max"] for e in ex),
+            "phase_deviation_max": max(e["phase_deviation_max"] for e in ex)}
+
+
+def _loads(mine: list[dict]) -> dict | None:
+    loads = [r["loads"] for r in mine if r.get("loads")]
+    if not loads:
+        return None
+    return {"mean_p95_abs_torque": float(np.mean([x["p95_abs_torque"] for x in loads])),
+            "mean_max_abs_torque": float(np.mean([x["max_abs_torque"] for x in loads])),
+            "max_abs_torque": float(max(x["max_abs_torque"] for x in loads))}
+
+
+def summarize(results: list[dict], controllers: list[str], floor: float, seed: int = BOOTSTRAP_SEED) -> list[dict]:
+    """Per controller: cycles per metre (mean, 95 % bootstrap interval, s.e., median), escapes,
+    jams, blow-ups, loads (N·m) and shape-parameter excursions."""
     rows = []
     for name in controllers:
         mine = [r for r in results if r["controller"] == name]
-        cpm = np.array([r["cycles_per_meter"] for r in mine])
-        sem = float(cpm.std(ddof=1) / math.sqrt(len(cpm))) if len(cpm) > 1 else float("nan")
+        cpm = np.array([r["cycles_per_meter"] for r in mine], dtype=float)
+        escaped = int(sum(bool(r["escaped"]) for r in mine))
         rows.append({
             "controller": name, "trials": len(mine), "mean_cycles_per_meter": float(cpm.mean()),
-            "sem_cycles_per_meter": sem, "median_cycles_per_meter": float(np.median(cpm)),
-            "escaped": int(sum(r["escaped"] for r in mine)), "jams": int(sum(r["jams"] for r in mine)),
-            "unstable": int(sum(r.get("unstable", False) for r in mine)),
+            "ci95_cycles_per_meter": list(bootstrap_mean_ci(cpm, seed=seed)),
+            "sem_cycles_per_meter": standard_error(cpm), "median_cycles_per_meter": float(np.median(cpm)),
+            "escaped": escaped, "escape_rate": escaped / len(mine),
+            "escape_rate_ci95": list(wilson_interval(escaped, len(mine))),
+            "jams": int(sum(r["jams"] for r in mine)),
+            "unstable": int(sum(bool(r.get("unstable", False)) for r in mine)),
             "ratio_to_slip_free": float(cpm.mean() / floor),
             "mean_distance_m": float(np.mean([r["distance_m"] for r in mine])),
             "mean_sim_time_s": float(np.mean([r["sim_time_s"] for r in mine])),
+            "loads": _loads(mine), "excursions": _excursions(mine),
         })
     return rows
 
 
-def markdown_table(rows: list[dict], floor: float, seeds: list[int]) -> str:
-    lines = [f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} trials per controller). "
-             f"Slip-free floor: {floor:.3f} cycles/m.", "",
-             "| controller | cycles/m (mean ± s.e.) | median | × floor | escaped | jams | unstable | mean distance (m) |",
-             "|---|---|---|---|---|---|---|---|",
-             f"| slip-free limit | {floor:.3f} | | 1.00 | | | | |"]
+def paired_values(results: list[dict], a: str, b: str) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """Cycles per metre of controllers a and b on the seeds both ran, in seed order."""
+    of_a = {r["seed"]: r["cycles_per_meter"] for r in results if r["controller"] == a}
+    of_b = {r["seed"]: r["cycles_per_meter"] for r in results if r["controller"] == b}
+    seeds = sorted(set(of_a) & set(of_b))
+    return np.array([of_a[s] for s in seeds]), np.array([of_b[s] for s in seeds]), seeds
+
+
+def _ratio_check(results: list[dict], a: str, b: str, threshold: float, what: str = "mean",
+                 seed: int = BOOTSTRAP_SEED) -> dict:
+    """Ratio of a's to b's mean (what "mean") or standard error ("s.e.": the s.d. ratio on shared seeds)."""
+    x, y, seeds = paired_values(results, a, b)
+    if not seeds:
+        return {"label": f"{what} {a} / {what} {b}", "estimate": None, "ci95": None, "threshold": threshold,
+                "side": "below", "seeds": 0, "holds": False}
+    ratio, lo, hi = paired_ratio_ci(x, y, _mean if what == "mean" else _std, seed=seed)
+    return {"label": f"{what} {a} / {what} {b}", "estimate": ratio, "ci95": [lo, hi], "threshold": threshold,
+            "side": "below", "seeds": len(seeds), "holds": bool(hi < threshold)}
+
+
+def _rate_check(results: list[dict], name: str, threshold: float, failures: bool) -> dict:
+    mine = [r for r in results if r["controller"] == name]
+    n = len(mine)
+    k = sum((not r["escaped"]) if failures else bool(r["escaped"]) for r in mine)
+    lo, hi = wilson_interval(k, n)
+    return {"label": f"{'failure' if failures else 'escape'} rate {name}", "estimate": k / n if n else None,
+            "ci95": [lo, hi], "threshold": threshold, "side": "at least", "seeds": n,
+            "holds": bool(lo >= threshold), "needs": least_successes(n, threshold)}
+
+
+def better_cpg(rows: list[dict]) -> str | None:
+    """The CPG with the lower mean cycles per metre, among those that ran."""
+    cpgs = [r for r in rows if r["controller"] in CPG_CONTROLLERS]
+    return min(cpgs, key=lambda r: r["mean_cycles_per_meter"])["controller"] if cpgs else None
+
+
+def targets(results: list[dict], seed: int = BOOTSTRAP_SEED) -> list[dict]:
+    """The comparisons of the issue, each with its checks and whether all hold at 95 %.
+
+    A rate target holds when its Wilson interval lies at or above the threshold; a ratio
+    target when the upper end of the paired bootstrap interval lies below it. A target
+    whose controllers did not run has `holds` None.
+    """
+    ran = {r["controller"] for r in results}
+    rows = [{"controller": c, "mean_cycles_per_meter": float(np.mean(
+        [r["cycles_per_meter"] for r in results if r["controller"] == c]))} for c in sorted(ran)]
+    cpg = better_cpg(rows)
+    cpg_name = cpg or "no CPG ran"
+    awp, serp = "amp-wave-phase", "serpenoid"
+    specs = [
+        ("a", "serpenoid fails to escape in >= 30 % of trials", [serp],
+         lambda: [_rate_check(results, serp, 0.30, failures=True)]),
+        ("b", "amp-wave-phase escapes in >= 90 % of trials", [awp],
+         lambda: [_rate_check(results, awp, 0.90, failures=False)]),
+        ("c", "amp-wave-phase mean <= 0.6 x serpenoid's", [awp, serp],
+         lambda: [_ratio_check(results, awp, serp, 0.6, seed=seed)]),
+        ("d", f"amp-wave-phase mean <= 0.6 x the better CPG's ({cpg_name})", [awp, cpg],
+         lambda: [_ratio_check(results, awp, cpg, 0.6, seed=seed)]),
+        ("e", f"amp-wave-phase s.e. below serpenoid's and the better CPG's ({cpg_name})", [awp, serp, cpg],
+         lambda: [_ratio_check(results, awp, serp, 1.0, "s.e.", seed),
+                  _ratio_check(results, awp, cpg, 1.0, "s.e.", seed)]),
+        ("f", "mean amp >= amp-wave >= amp-wave-phase", ["amp", "amp-wave", awp],
+         lambda: [_ratio_check(results, "amp-wave", "amp", 1.0, seed=seed),
+                  _ratio_check(results, awp, "amp-wave", 1.0, seed=seed)]),
+        ("g", "amp-wave-phase (half-wave windows) beats central and decentral", [awp, "central", "decentral"],
+         lambda: [_ratio_check(results, awp, "central", 1.0, seed=seed),
+                  _ratio_check(results, awp, "decentral", 1.0, seed=seed)]),
+    ]
+    out = []
+    for key, claim, needed, checks in specs:
+        if all(c in ran for c in needed):
+            made = checks()
+            out.append({"id": key, "claim": claim, "checks": made, "holds": all(c["holds"] for c in made)})
+        else:
+            missing = [c for c in needed if c not in ran]
+            out.append({"id": key, "claim": claim, "checks": [], "holds": None,
+                        "missing": [c or "a CPG" for c in missing]})
+    return out
+
+
+# --------------------------------------------------------------------------- tables
+
+def _fmt(x, spec: str = ".2f") -> str:
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def markdown_table(rows: list[dict], floor: float, seeds: list[int], board: str = DEFAULT_BOARD) -> str:
+    """The result table: cycles per metre, escapes, failures, loads and excursions per controller."""
+    lines = [f"Board {board}, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} trials per controller). "
+             f"Slip-free floor: {floor:.3f} cycles/m. Intervals: 95 %, bootstrap "
+             f"({BOOTSTRAP_RESAMPLES} resamples) for means, Wilson for rates.", "",
+             "| controller | cycles/m mean [95 % CI] | s.e. | median | × floor | escaped | jams | unstable "
+             "| mean distance (m) |",
+             "|---|---|---|---|---|---|---|---|---|",
+             f"| slip-free limit | {floor:.3f} | | | 1.00 | | | | |"]
     for r in rows:
-        lines.append(f"| {r['controller']} | {r['mean_cycles_per_meter']:.2f} ± {r['sem_cycles_per_meter']:.2f} "
-                     f"| {r['median_cycles_per_meter']:.2f} | {r['ratio_to_slip_free']:.2f} "
-                     f"| {r['escaped']}/{r['trials']} | {r['jams']} | {r['unstable']} | {r['mean_distance_m']:.2f} |")
+        lo, hi = r["ci95_cycles_per_meter"]
+        lines.append(f"| {r['controller']} | {r['mean_cycles_per_meter']:.2f} [{lo:.2f}, {hi:.2f}] "
+                     f"| {_fmt(r['sem_cycles_per_meter'])} | {r['median_cycles_per_meter']:.2f} "
+                     f"| {r['ratio_to_slip_free']:.2f} | {r['escaped']}/{r['trials']} | {r['jams']} "
+                     f"| {r['unstable']} | {r['mean_distance_m']:.2f} |")
+    lines += ["", "Loads (N·m, per-trial p95 and max of |τ| over the joints, mean over trials) and "
+              "excursions of the shape parameters (over all trials):", "",
+              "| controller | p95 \\|τ\\| | max \\|τ\\| (mean) | max \\|τ\\| (all) | A_j range (rad) "
+              "| ωs,j range (rad/body) | max phase deviation (rad) |",
+              "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ld, ex = r.get("loads") or {}, r.get("excursions")
+        a = f"{ex['amplitude_min']:.2f}..{ex['amplitude_max']:.2f}" if ex else "–"
+        w = f"{ex['omega_s_min']:.2f}..{ex['omega_s_max']:.2f}" if ex else "–"
+        lines.append(f"| {r['controller']} | {_fmt(ld.get('mean_p95_abs_torque'))} "
+                     f"| {_fmt(ld.get('mean_max_abs_torque'))} | {_fmt(ld.get('max_abs_torque'))} | {a} | {w} "
+                     f"| {_fmt(ex['phase_deviation_max'] if ex else None)} |")
     return "\n".join(lines) + "\n"
 
 
-def _common_arguments(parser: argparse.ArgumentParser) -> None:
+def targets_table(found: list[dict]) -> str:
+    """Markdown: each target, its checks with estimate and 95 % interval, and the verdicts."""
+    lines = ["Targets (95 %: a rate holds when its Wilson interval lies at or above the threshold, "
+             "a ratio when its paired bootstrap interval lies below it):", "",
+             "| target | holds | check | estimate [95 % CI] | threshold | check holds |",
+             "|---|---|---|---|---|---|"]
+    for t in found:
+        verdict = {True: "**yes**", False: "no", None: "n/a"}[t["holds"]]
+        if not t["checks"]:
+            lines.append(f"| ({t['id']}) {t['claim']} | {verdict} | not run: {', '.join(t['missing'])} | | | |")
+        for i, c in enumerate(t["checks"]):
+            ci = f" [{_fmt(c['ci95'][0])}, {_fmt(c['ci95'][1])}]" if c["ci95"] else ""
+            note = ""
+            if "needs" in c:
+                note = (f"; holds from {c['needs']}/{c['seeds']}" if c["needs"] is not None
+                        else f"; cannot hold with {c['seeds']} trials")
+            head = f"({t['id']}) {t['claim']} | {verdict}" if i == 0 else " | "
+            lines.append(f"| {head} | {c['label']} | {_fmt(c['estimate'])}{ci}{note} "
+                         f"| {'≥' if c['side'] == 'at least' else '<'} {c['threshold']:g} "
+                         f"| {'yes' if c['holds'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def fig6_command(args: argparse.Namespace, controllers: list[str]) -> str:
+    """The command line that regenerates a table, every option spelt out."""
+    argv = ["snake", "bench", "fig6", "--trials", str(args.trials), "--seeds", str(args.seeds),
+            "--board", args.board, "--duration", f"{args.duration:g}", "--jobs", str(args.jobs),
+            "--out", str(args.out)]
+    for name in controllers:
+        argv += ["--controller", name]
+    return shlex.join(argv)
+
+
+# --------------------------------------------------------------------------- commands
+
+def _common_arguments(parser: argparse.ArgumentParser, out: str) -> None:
     parser.add_argument("--seeds", type=int, default=EVALUATION_SEED, metavar="FIRST",
-                        help=f"first seed (default {EVALUATION_SEED}: evaluation seeds; 0-999 are for tuning)")
-    parser.add_argument("--out", type=Path, default=Path("out/fig6"), metavar="DIR")
+                        help=f"first seed (default {EVALUATION_SEED}: evaluation seeds; below are for tuning)")
+    parser.add_argument("--board", default=DEFAULT_BOARD, choices=board_names(),
+                        help=f"peg board (default {DEFAULT_BOARD})")
+    parser.add_argument("--out", type=Path, default=Path(out), metavar="DIR", help=f"default {out}")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2, one per core)")
     parser.add_argument("--duration", type=float, default=120.0, help="trial time limit, s (default 120)")
     parser.add_argument("--controller", action="append", help="repeatable; default: the Fig. 6 set")
@@ -143,35 +473,43 @@ def _check(parser, args) -> list[str]:
 
 
 def fig6_main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="snake bench fig6", description=__doc__.splitlines()[0])
-    parser.add_argument("--trials", type=int, default=10)
-    _common_arguments(parser)
+    parser = argparse.ArgumentParser(
+        prog="snake bench fig6",
+        description="The paper's Fig. 6 on a peg board: every controller on the same evaluation seeds; "
+                    "cycles per metre with 95 % bootstrap intervals, loads, excursions and the targets.")
+    parser.add_argument("--trials", type=int, default=30, help="seeds per controller (default 30)")
+    _common_arguments(parser, "out/fig6")
     args = parser.parse_args(argv)
     controllers = _check(parser, args)
     if args.trials < 1:
         parser.error("--trials must be >= 1")
+    if args.seeds < EVALUATION_SEED:
+        print(f"note: seeds from {args.seeds} include tuning seeds (below {EVALUATION_SEED})", file=sys.stderr)
     from head_planner.body import DEFAULT_MODULES, MODULE_LENGTH_M
     from head_planner.params import WaveParams
 
     floor = slip_free_cycles_per_meter(DEFAULT_MODULES * MODULE_LENGTH_M, WaveParams().omega_s)
     seeds = list(range(args.seeds, args.seeds + args.trials))
     started = time.monotonic()
-    results = run_jobs([(c, s, args.duration, None, None) for c in controllers for s in seeds], args.jobs)
+    results = run_jobs([Job(c, s, args.duration, args.board) for c in controllers for s in seeds], args.jobs)
     wall = time.monotonic() - started
     rows = summarize(results, controllers, floor)
+    found = targets(results)
     args.out.mkdir(parents=True, exist_ok=True)
-    table = markdown_table(rows, floor, seeds)
-    (args.out / "table.md").write_text(table + f"\nWall time: {wall:.0f} s on {args.jobs} workers.\n")
+    command = fig6_command(args, controllers)
+    table = markdown_table(rows, floor, seeds, args.board) + "\n" + targets_table(found)
+    (args.out / "table.md").write_text(f"`{command}`\n\n{table}\nWall time: {wall:.0f} s on {args.jobs} workers.\n")
     (args.out / "table.json").write_text(json.dumps(
-        {"seeds": seeds, "slip_free_cycles_per_meter": floor, "wall_time_s": wall, "rows": rows,
+        {"command": command, "board": args.board, "seeds": seeds, "duration": args.duration,
+         "slip_free_cycles_per_meter": floor, "wall_time_s": wall, "rows": rows, "targets": found,
          "trials": [{k: v for k, v in r.items() if k != "pegs_xy"} for r in results]}, indent=1))
-    from sim_world.bench_plots import plot_fig6_bars, plot_best_controller, plot_trajectories
+    from sim_world.bench_plots import plot_best_controller, plot_fig6_bars, plot_trajectories
 
-    plot_fig6_bars(rows, floor, args.out / "fig6.png")
+    plot_fig6_bars(rows, floor, args.out / "fig6.png", args.board)
     plot_trajectories(results, controllers, args.out / "trajectories.png")
     best = best_compliant(rows)
-    plot_best_controller(best, seeds[0], args.duration, args.out)
-    print(table)
+    plot_best_controller(best, seeds[0], args.duration, args.out, args.board)
+    print(f"{command}\n\n{table}")
     print(f"wall time {wall:.0f} s; outputs in {args.out}/ (table.md, table.json, fig6.png, "
           f"trajectories.png, best_*.png; best compliant controller: {best})")
     return 0
@@ -199,7 +537,7 @@ def spacing_main(argv: list[str] | None = None) -> int:
                                      description="cycles per metre against peg spacing, per lattice and controller")
     parser.add_argument("--trials", type=int, default=3, help="seeds per point (default 3)")
     parser.add_argument("--spacings", type=float, nargs="+", default=[0.17, 0.19, 0.22, 0.26, 0.30])
-    _common_arguments(parser)
+    _common_arguments(parser, "out/spacing")
     args = parser.parse_args(argv)
     controllers = args.controller or ["cpg-central", "amp-wave", "amp-wave-phase"]
     args.controller = controllers
@@ -212,10 +550,10 @@ def spacing_main(argv: list[str] | None = None) -> int:
             pegs = {"kind": kind, "spacing": spacing}
             if kind == "irregular":  # same density; keep the minimum gap feasible
                 pegs["min_distance"] = min(0.15, 0.8 * spacing)
-            jobs += [(c, s, args.duration, pegs, None) for c in controllers for s in seeds]
+            jobs += [Job(c, s, args.duration, args.board, pegs) for c in controllers for s in seeds]
     results = run_jobs(jobs, args.jobs)
     for job, result in zip(jobs, results):
-        result["kind"] = job[3]["kind"]
+        result["kind"] = job.pegs["kind"]
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "spacing.json").write_text(json.dumps(
         [{k: v for k, v in r.items() if k not in ("pegs_xy", "trajectory")} for r in results], indent=1))

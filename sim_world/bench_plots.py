@@ -13,20 +13,21 @@ def _pyplot():
     return plt
 
 
-def plot_fig6_bars(rows: list[dict], floor: float, path: Path) -> None:
-    """Mean cycles per metre with standard-error bars, in the style of the paper's Fig. 6."""
+def plot_fig6_bars(rows: list[dict], floor: float, path: Path, board: str = "paper") -> None:
+    """Mean cycles per metre with 95 % bootstrap-interval bars, in the style of the paper's Fig. 6."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(10, 4.5), constrained_layout=True)
     x = np.arange(len(rows))
-    means = [r["mean_cycles_per_meter"] for r in rows]
-    errors = [r["sem_cycles_per_meter"] for r in rows]
+    means = np.array([r["mean_cycles_per_meter"] for r in rows])
+    ci = np.array([r["ci95_cycles_per_meter"] for r in rows]).reshape(-1, 2)
+    errors = np.clip(np.vstack([means - ci[:, 0], ci[:, 1] - means]), 0.0, None)
     ax.bar(x, means, yerr=errors, color="#c0392b", capsize=4, width=0.6)
     ax.axhline(floor, color="k", ls="--", lw=1, label=f"slip-free limit {floor:.2f}")
     for xi, r in zip(x, rows):
         ax.text(xi, 0, f"{r['escaped']}/{r['trials']}", ha="center", va="bottom", color="w", fontsize=8)
     ax.set_xticks(x, [r["controller"] for r in rows], rotation=20)
     ax.set_ylabel("time to traverse (cycles per metre)")
-    ax.set_title("irregular peg array: mean ± standard error (escapes inside the bars)")
+    ax.set_title(f"{board} board: mean and 95 % bootstrap interval (escapes inside the bars)")
     ax.legend()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -53,13 +54,14 @@ def plot_trajectories(results: list[dict], controllers: list[str], path: Path) -
     plt.close(fig)
 
 
-def plot_best_controller(name: str, seed: int, duration: float, out: Path) -> None:
-    """Re-run the best controller on one seed with its trace: shape parameters, windows over s, t."""
+def plot_best_controller(name: str, seed: int, duration: float, out: Path, board: str = "paper") -> None:
+    """Re-run the best controller on one seed of a board with its trace: shape parameters, windows over s, t."""
     from head_planner.shape_plot import plot_shape_record
+    from sim_world.bench_fig6 import board_config
     from sim_world.plot import plot_trial
-    from sim_world.trial import TrialConfig, run_trial
+    from sim_world.trial import run_trial
 
-    result = run_trial(TrialConfig(controller=name, seed=seed, duration=duration, record_controller=True))
+    result = run_trial(board_config(name, seed, duration, board, record_controller=True))
     plot_trial(result, out / f"best_{name}_top.png")
     trace = result.controller_trace
     if not trace or not trace.get("t"):
