@@ -1,64 +1,104 @@
 """The `snake` command: one entry point, each subcommand a `main(argv) -> int` in its package.
 
 Subcommands are imported lazily so that `snake module` on a module computer never
-imports PyBullet or plotting libraries.
+imports PyBullet or plotting libraries; `snake --help` and `snake bench --help` list
+them from the tables below and import none of them.
 """
 from __future__ import annotations
 
 import importlib
 import sys
+from typing import Callable
 
-#: subcommand -> "package.module:function"; `bench` has its own second level.
-COMMANDS = {
-    "shape": "head_planner.shape_bench:main",
-    "trial": "sim_world.cli:trial_main",
-    "demo": "deploy.demo:demo_main",
-    "module": "modules.process:main",
-    "head": "head_planner.process:main",
-    "world": "sim_world.process:main",
-    "launch": "deploy.launch:launch_main",
-    "record": "deploy.record:main",
-    "replay": "deploy.replay:main",
-    "status": "deploy.status:main",
-    "plot": "deploy.plots:main",
-    "deploy": "deploy.cli:main",
-    "faults": "deploy.faults:main",
+DIST_NAME = "snake-shape-control"
+
+#: subcommand -> ("package.module:function", one-line description); `bench` has its own second level.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "shape": ("head_planner.shape_bench:main", "the controller alone against scripted pushes, no physics"),
+    "trial": ("sim_world.cli:trial_main", "one in-process simulated trial (world and controller)"),
+    "demo": ("deploy.demo:demo_main", "the distributed system in one command: a lockstep trial, 20 processes"),
+    "module": ("modules.process:main", "one SEA module's process (read encoders, update, command the motor)"),
+    "head": ("head_planner.process:main", "the head process: feedback in, shape state out"),
+    "world": ("sim_world.process:main", "the PyBullet world standing in for the robot"),
+    "launch": ("deploy.launch:launch_main", "serve the hub, start and supervise a run's processes"),
+    "record": ("deploy.record:main", "record a robot's key space into an MCAP file"),
+    "replay": ("deploy.replay:main", "republish a recording on a robot's key space"),
+    "status": ("deploy.status:main", "a live table of a running robot"),
+    "plot": ("deploy.plots:main", "the figures of a recorded run or a result file"),
+    "deploy": ("deploy.cli:main", "put the robot on its computers (certs, render, push, router, ...)"),
+    "faults": ("deploy.faults:main", "inject faults into a realtime run, measure what the system did"),
 }
-BENCHES = {
-    "controller": "head_planner.bench:main",
-    "world": "sim_world.cli:bench_world_main",
-    "fig6": "sim_world.bench_fig6:fig6_main",
-    "spacing": "sim_world.bench_fig6:spacing_main",
-    "tune": "sim_world.tune:main",
-    "loop": "deploy.bench_loop:loop_main",
-    "scale": "deploy.bench_loop:scale_main",
+BENCH_DESCRIPTION = "benchmarks (snake bench --help lists them)"
+BENCHES: dict[str, tuple[str, str]] = {
+    "controller": ("head_planner.bench:main", "microseconds per head step and per module setpoint"),
+    "world": ("sim_world.cli:bench_world_main", "real-time factor of one simulated trial, then where the time goes"),
+    "fig6": ("sim_world.bench_fig6:fig6_main", "the paper's peg-array comparison (Fig. 6)"),
+    "spacing": ("sim_world.bench_fig6:spacing_main", "cycles per metre against peg spacing, per lattice and controller"),
+    "tune": ("sim_world.tune:main", "random search of a controller's gains on the tuning seeds"),
+    "loop": ("deploy.bench_loop:loop_main", "the distributed loop's latency, misses, CPU and memory"),
+    "scale": ("deploy.bench_loop:scale_main", "more module processes: the loop's rates and lockstep throughput"),
 }
 
 
-def _load(target: str):
-    module_name, func = target.split(":")
+def _load(target: str | tuple[str, str]) -> Callable[[list[str]], int | None]:
+    spec = target[0] if isinstance(target, tuple) else target
+    module_name, func = spec.split(":")
     return getattr(importlib.import_module(module_name), func)
 
 
+def version() -> str:
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version(DIST_NAME)
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _table(rows: dict[str, str]) -> str:
+    width = max(len(name) for name in rows)
+    return "\n".join(f"  {name:<{width}}  {text}" for name, text in rows.items())
+
+
 def _usage() -> str:
-    names = ", ".join(sorted(COMMANDS) + ["bench"])
-    benches = ", ".join(sorted(BENCHES))
-    return f"usage: snake COMMAND [ARGS]\n  commands: {names}\n  snake bench {{{benches}}} [ARGS]"
+    rows = {name: text for name, (_, text) in COMMANDS.items()}
+    rows["bench"] = BENCH_DESCRIPTION
+    return ("usage: snake [--version] [--help] COMMAND [ARGS]\n\n"
+            "Shape-based compliant control of a series-elastic snake robot over Zenoh.\n\n"
+            f"commands:\n{_table(rows)}\n\n"
+            "`snake COMMAND --help` describes a command's options.")
+
+
+def _bench_usage() -> str:
+    return ("usage: snake bench BENCH [ARGS]\n\n"
+            f"benches:\n{_table({name: text for name, (_, text) in BENCHES.items()})}\n\n"
+            "`snake bench BENCH --help` describes a bench's options.")
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] in ("-h", "--help"):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        print(_usage(), file=sys.stderr)
+        return 2
+    if argv[0] in ("-h", "--help"):
         print(_usage())
-        return 0 if argv else 2
+        return 0
+    if argv[0] in ("-V", "--version"):
+        print(f"snake {version()}")
+        return 0
     command, rest = argv[0], argv[1:]
     if command == "bench":
+        if rest[:1] in (["-h"], ["--help"]):
+            print(_bench_usage())
+            return 0
         if not rest or rest[0] not in BENCHES:
-            print(f"snake bench: choose one of {', '.join(sorted(BENCHES))}", file=sys.stderr)
+            what = f"unknown bench {rest[0]!r}\n" if rest else ""
+            print(f"snake bench: {what}{_bench_usage()}", file=sys.stderr)
             return 2
-        target, rest = BENCHES[rest[0]], rest[1:]
+        target, rest = BENCHES[rest[0]][0], rest[1:]
     elif command in COMMANDS:
-        target = COMMANDS[command]
+        target = COMMANDS[command][0]
     else:
         print(f"snake: unknown command {command!r}\n{_usage()}", file=sys.stderr)
         return 2

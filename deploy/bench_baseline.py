@@ -76,20 +76,19 @@ class Clock:
     """Fixed rate on time.monotonic; a late tick is skipped, not made up (counted)."""
 
     def __init__(self, period: float):
-        self.period, self.next, self.missed, self.ticks = period, None, 0, 0
+        self.period, self.missed, self.ticks = period, 0, 0
+        self.next: float | None = None  # the next tick's time (set by the first wait)
 
     def wait(self, stop: Stop) -> float:
         now = time.monotonic()
-        if self.next is None:
-            self.next = now
-        while now < self.next and not stop:
-            time.sleep(min(self.next - now, 0.1))
+        due = now if self.next is None else self.next
+        while now < due and not stop:
+            time.sleep(min(due - now, 0.1))
             now = time.monotonic()
-        late = now - self.next
-        skipped = int(late // self.period)
+        skipped = int((now - due) // self.period)
         self.missed += skipped
         self.ticks += 1
-        self.next += (skipped + 1) * self.period
+        self.next = due + (skipped + 1) * self.period
         return now
 
 

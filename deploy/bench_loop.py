@@ -40,6 +40,7 @@ import math
 import os
 import queue
 import sys
+from typing import Any
 import tempfile
 import time
 from pathlib import Path
@@ -124,7 +125,7 @@ def stats_ms(values: list[float]) -> dict:
 
 def fan_in(head: dict, responders: set[int], period: float, t0: float, t1: float) -> dict:
     """Broadcast k (put, in [t0, t1]) -> the last responder's feedback with shape_seq k (arrival)."""
-    sent = {}
+    sent: dict[int, float] = {}
     for t, key, f, _dur in head["tx"]:
         if key.endswith("/head/shape") and "seq" in f and t0 <= t <= t1:
             sent.setdefault(f["seq"], t)
@@ -151,7 +152,7 @@ def encoder_to_command(world: dict, responders: set[int], period: float, t0: flo
 
     Pitch modules send an unchanged command only every modules.policy.PITCH_COMMAND_PERIOD.
     """
-    sent = {}
+    sent: dict[int, float] = {}
     for t, key, f, _dur in world["tx"]:
         if key.endswith("/world/encoders") and "tick" in f and t0 <= t <= t1:
             sent.setdefault(f["tick"], t)
@@ -217,7 +218,7 @@ def _nodes(spec: RunSpec, probes: dict[str, Path]):
 
     env = {"ZENOH_RUNTIME": ZENOH_RUNTIME}
     if spec.kind == "plain":
-        common = ("--rate", repr(spec.rate), "--modules", str(spec.modules), "--robot", spec.robot)
+        common: tuple[str, ...] = ("--rate", repr(spec.rate), "--modules", str(spec.modules), "--robot", spec.robot)
         if spec.zenoh_config:
             common += ("--config", spec.zenoh_config)
         if spec.client_mode:
@@ -278,7 +279,7 @@ def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
     period = 1.0 / spec.rate
     load_before = load()
     sup = Supervisor(hub, log_dir, extra=extra)
-    out = {"kind": spec.kind, "topology": "star" if spec.client_mode else "mesh", "modules": spec.modules,
+    out: dict[str, Any] = {"kind": spec.kind, "topology": "star" if spec.client_mode else "mesh", "modules": spec.modules,
            "rate_hz": spec.rate, "seconds": spec.seconds,
            "warmup_s": spec.warmup, "load_before": load_before}
     session = zenoh.open(conf)
@@ -342,8 +343,8 @@ def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
     out["rss_mb"] = {"head": _round(rss.get("head"), 1), "world": _round(rss.get("world"), 1),
                      "module_mean": _round(sum(mod_rss) / len(mod_rss), 1) if mod_rss else None,
                      "module_max": _round(max(mod_rss), 1) if mod_rss else None}
-    mod_pss = [pss_uss[m][0] for m in modules if pss_uss.get(m, (None,))[0] is not None]
-    mod_uss = [pss_uss[m][1] for m in modules if pss_uss.get(m, (None, None))[1] is not None]
+    mod_pss = [p for p in (pss_uss.get(m, (None, None))[0] for m in modules) if p is not None]
+    mod_uss = [u for u in (pss_uss.get(m, (None, None))[1] for m in modules) if u is not None]
     out["rss_mb"].update(module_pss_mean=_round(sum(mod_pss) / len(mod_pss), 1) if mod_pss else None,
                          module_private_mean=_round(sum(mod_uss) / len(mod_uss), 1) if mod_uss else None)
     records = {}
@@ -606,7 +607,7 @@ def loop_main(argv: list[str] | None = None) -> int:
         print("snake bench loop: --modules 2..256, positive --seconds and --rates", file=sys.stderr)
         return 2
     root = Path(args.log_dir or tempfile.mkdtemp(prefix="snake-bench-loop-"))
-    result = {"bench": "loop", "load_start": load(), "runs": [], "skipped_rates": {}}
+    result: dict[str, Any] = {"bench": "loop", "load_start": load(), "runs": [], "skipped_rates": {}}
     n = 0
     for rate in args.rates:
         why = runnable_rate(rate)
@@ -651,7 +652,7 @@ def scale_main(argv: list[str] | None = None) -> int:
         print(f"snake bench scale: {runnable_rate(args.rate)}", file=sys.stderr)
         return 2
     root = Path(args.log_dir or tempfile.mkdtemp(prefix="snake-bench-scale-"))
-    result = {"bench": "scale", "load_start": load(), "runs": []}
+    result: dict[str, Any] = {"bench": "scale", "load_start": load(), "runs": []}
     for m in args.modules:
         for kind in (["ours", "plain"] if args.baseline else ["ours"]) + (["proto"] if args.module_wrapper else []):
             _say(f"bench scale: {kind}, {m} modules, {args.rate:.0f} Hz, {args.seconds:.0f} s (load {load()[0]:.1f})")

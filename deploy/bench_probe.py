@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from typing import Any
 import time
 
 ENV = "SNAKE_BENCH_PROBE"
@@ -44,7 +45,7 @@ class Recorder:
                 return None
             return {f: msg.get(f) for f in FIELDS if isinstance(msg, dict) and f in msg}
 
-        out = {"pid": os.getpid(), "rx": [], "tx": [], "step_s": self.step_s, "step_t": self.step_t,
+        out: dict[str, Any] = {"pid": os.getpid(), "rx": [], "tx": [], "step_s": self.step_s, "step_t": self.step_t,
                "extra": self.extra}
         for t, key, payload in self.rx:
             f = fields(payload)
@@ -115,7 +116,7 @@ def install(rec: Recorder) -> None:
         finally:
             self.session = real
 
-    inbox_mod.Inbox.subscribe = subscribe
+    setattr(inbox_mod.Inbox, "subscribe", subscribe)
     original_publisher = session_mod.declare_control_publisher
 
     def declare_control_publisher(session, key):
@@ -125,7 +126,7 @@ def install(rec: Recorder) -> None:
     session_mod.declare_control_publisher = declare_control_publisher
     for mod in list(sys.modules.values()):  # anything that imported the name already
         if getattr(mod, "declare_control_publisher", None) is original_publisher:
-            mod.declare_control_publisher = declare_control_publisher
+            setattr(mod, "declare_control_publisher", declare_control_publisher)
 
 
 def time_head_step(rec: Recorder) -> None:

@@ -157,4 +157,5 @@ def _matches(path: Path, ident: Identity, ca_cert: x509.Certificate) -> bool:
 
 def certificate_common_name(path: Path) -> str:
     cert = x509.load_pem_x509_certificate(Path(path).read_bytes())
-    return cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value
+    value = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value
+    return value.decode() if isinstance(value, bytes) else value

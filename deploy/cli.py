@@ -292,7 +292,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--python-version", help="e.g. 3.11")
     p.add_argument("--requirement", action="append", help="instead of the installed versions of the base deps")
     p.set_defaults(func=cmd_wheelhouse)
+    # `main` hands `router ...` to deploy.router before parsing (no pyinfra on the head computer);
+    # the entry here lists it in `snake deploy --help`.
+    p = sub.add_parser("router", help="the head host's Zenoh router (what its unit runs)", add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=_router)
     return ap
+
+
+def _router(args: argparse.Namespace) -> int:
+    from deploy.router import main as router_main
+    return router_main(args.rest)
 
 
 def main(argv: list[str] | None = None) -> int:

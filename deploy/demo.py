@@ -19,11 +19,44 @@ DEMO_SEED = 3
 DEMO_LIMIT = 30.0  # s of simulated time
 
 
-def progress_bar(progress: dict, width: int = 30) -> str:
+PLAIN_EVERY = 5.0  # s of wall time between progress lines when stderr is not a terminal
+
+
+def progress_text(progress: dict, width: int = 30) -> str:
     done = min(1.0, progress["t"] / progress["duration"])
     bar = "#" * int(done * width) + "-" * (width - int(done * width))
-    return (f"\r[{bar}] {progress['t']:5.1f}/{progress['duration']:.0f} s sim, "
-            f"{progress['displacement_m']:.2f} m, {progress['modules_alive']} modules\x1b[K")
+    return (f"[{bar}] {progress['t']:5.1f}/{progress['duration']:.0f} s sim, "
+            f"{progress['displacement_m']:.2f} m, {progress['modules_alive']} modules")
+
+
+def progress_bar(progress: dict, width: int = 30) -> str:
+    """The progress line redrawn in place (a terminal: carriage return, clear to the end of the line)."""
+    return "\r" + progress_text(progress, width) + "\x1b[K"
+
+
+class ProgressPrinter:
+    """Progress on stderr: a bar redrawn in place on a terminal, else a plain line every ``every`` s."""
+
+    def __init__(self, stream=None, every: float = PLAIN_EVERY, clock=time.monotonic):
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every, self.clock = every, clock
+        self.next_line = clock()
+        self.drawn = False
+
+    def __call__(self, progress: dict) -> None:
+        if self.tty:
+            print(progress_bar(progress), end="", file=self.stream, flush=True)
+            self.drawn = True
+        elif self.clock() >= self.next_line:
+            self.next_line = self.clock() + self.every
+            print(f"snake demo: {progress_text(progress)}", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """End the redrawn line (a terminal only: plain lines end themselves)."""
+        if self.drawn:
+            print(file=self.stream, flush=True)
+            self.drawn = False
 
 
 def demo_main(argv: list[str]) -> int:
@@ -43,10 +76,11 @@ def demo_main(argv: list[str]) -> int:
     print(f"snake demo: {args.controller}, seed {args.seed}, irregular pegs, lockstep, 18 module processes "
           f"(stops on escape or at {args.duration:.0f} s sim)", file=sys.stderr)
     wall0 = time.monotonic()
+    printer = ProgressPrinter()
     out = launch(options, json_path=stem.with_suffix(".json"), plot=stem.with_suffix(".png"),
                  log_dir=args.out / "demo_logs", show_status=False,
-                 on_progress=lambda p: print(progress_bar(p), end="", file=sys.stderr, flush=True))
-    print(file=sys.stderr)
+                 on_progress=printer)
+    printer.close()
     if out.result is None:
         print(f"snake demo: the run failed (exit {out.code}); logs in {out.log_dir}", file=sys.stderr)
         return out.code or 1

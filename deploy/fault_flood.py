@@ -16,6 +16,7 @@ import sys
 import time
 
 import msgpack
+from typing import Any
 
 from transport import keys, protocol
 from transport.config import SessionSettings, build_config
@@ -86,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
 
         import zenoh
 
-        sub = s.declare_subscriber(keys.everything(args.robot), capture, allowed_origin=zenoh.Locality.REMOTE)
+        sub: Any = s.declare_subscriber(keys.everything(args.robot), capture, allowed_origin=zenoh.Locality.REMOTE)
         pubs = {k: declare_control_publisher(s, k) for k in targets}
         print(json.dumps({"t": time.monotonic(), "event": "flood_started", "keys": len(pubs)}), flush=True)
         n, period = 0, 1.0 / args.rate

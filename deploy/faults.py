@@ -33,6 +33,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
+from typing import Any, Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -299,7 +301,7 @@ class LabRun:
         self.lab.cut(name, self.active_head(), on)
         return self._rec("cut" if on else "uncut", name, t)
 
-    def loss(self, percent: int) -> float:
+    def loss(self, percent: float) -> float:
         t = time.monotonic()
         for host in self.lab.hosts:
             if host != "hub":  # the observer's link stays clean: it only watches
@@ -341,56 +343,65 @@ class LabRun:
         return best["sender"] if best and best["sender"] in self.procs else "head"
 
     # the plan -------------------------------------------------------------------------------
-    def plan(self) -> list[tuple[float, str, callable]]:
+    def plan(self) -> list[tuple[float, str, Callable[[], Any]]]:
         """(time after t0, label, action) of every injection, in order."""
-        steps = []
+        steps: list[tuple[float, str, Callable[[], Any]]] = []
         for f in self.sc.faults:
             m = f"m{f.target}"
             end = f.at + f.hold
             if f.kind == "kill":
-                steps.append((f.at, "kill", lambda m=m: self.kill(m)))
+                steps.append((f.at, "kill", partial(self.kill, m)))
             elif f.kind == "kill_restart":
-                steps += [(f.at, "kill", lambda m=m: self.kill(m)), (end, "restart", lambda m=m: self.restart(m))]
+                steps += [(f.at, "kill", partial(self.kill, m)), (end, "restart", partial(self.restart, m))]
             elif f.kind == "freeze":
-                steps += [(f.at, "stop", lambda m=m: self.freeze(m, True)),
-                          (end, "cont", lambda m=m: self.freeze(m, False))]
+                steps += [(f.at, "stop", partial(self.freeze, m, True)),
+                          (end, "cont", partial(self.freeze, m, False))]
             elif f.kind == "partition":
-                steps += [(f.at, "down", lambda m=m: self.link(m, False)), (end, "up", lambda m=m: self.link(m, True))]
+                steps += [(f.at, "down", partial(self.link, m, False)), (end, "up", partial(self.link, m, True))]
             elif f.kind == "cut":
-                steps += [(f.at, "cut", lambda m=m: self.cut(m, True)), (end, "uncut", lambda m=m: self.cut(m, False))]
+                steps += [(f.at, "cut", partial(self.cut, m, True)), (end, "uncut", partial(self.cut, m, False))]
             elif f.kind == "loss":
-                steps.append((f.at, "loss", lambda a=f.amount: self.loss(a)))
+                steps.append((f.at, "loss", partial(self.loss, f.amount)))
                 if end < self.sc.duration:
                     steps.append((end, "loss off", lambda: self.loss(0)))
             elif f.kind == "bandwidth":
                 host = "head" if f.target < 0 else m
-                steps += [(f.at, "tbf", lambda h=host, a=f.amount: self.bandwidth(h, int(a))),
-                          (end, "tbf off", lambda h=host: self.bandwidth(h, None))]
+                steps += [(f.at, "tbf", partial(self.bandwidth, host, int(f.amount))),
+                          (end, "tbf off", partial(self.bandwidth, host, None))]
             elif f.kind == "head_kill":
                 steps.append((f.at, "kill head", lambda: self.kill(self.active_head())))
             elif f.kind == "head_partition":
-                cut = []
-                steps += [(f.at, "head down", lambda: self.link(cut.append(self.active_head()) or cut[0], False)),
-                          (end, "head up", lambda: self.link(cut[0], True))]
+                cut: list[str] = []  # the head that was active when its link went down
+
+                def head_down(cut: list[str] = cut) -> None:
+                    cut.append(self.active_head())
+                    self.link(cut[0], False)
+
+                def head_up(cut: list[str] = cut) -> None:
+                    self.link(cut[0], True)
+
+                steps += [(f.at, "head down", head_down), (end, "head up", head_up)]
             elif f.kind == "world_kill":
                 steps.append((f.at, "kill world", lambda: self.kill("world")))
             elif f.kind == "flood":
-                steps += [(f.at, "flood", lambda a=f.amount: self.flood(True, a or 100.0)),
+                steps += [(f.at, "flood", partial(self.flood, True, f.amount or 100.0)),
                           (end, "flood off", lambda: self.flood(False))]
         return sorted(steps, key=lambda s: s[0])
 
     def run(self) -> None:
         """Start, inject on schedule, wait for the world to end (bounded)."""
         self.start()
+        t0 = self.t0
+        assert t0 is not None, "start() waits for the world's first tick"
         for at, _label, action in self.plan():
-            delay = self.t0 + at - time.monotonic()
+            delay = t0 + at - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             if self.procs["world"].popen.poll() is not None and not self.procs["world"].killed:
                 break
             action()
         world = self.procs["world"]
-        deadline = self.t0 + self.sc.duration * 3 + 30.0  # realtime skips ticks under load: sim < wall
+        deadline = t0 + self.sc.duration * 3 + 30.0  # realtime skips ticks under load: sim < wall
         while world.popen.poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
         if any(f.kind == "loss" for f in self.sc.faults):
@@ -740,7 +751,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     names = args.scenario or list(DEFAULT_SET)
     log_root = Path(args.log_dir or tempfile.mkdtemp(prefix="snake-faults-"))
-    rows = []
+    rows: list[dict] = []
     for sig in _STOP_SIGNALS:
         signal.signal(sig, _interrupt)
     try:

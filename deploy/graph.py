@@ -85,7 +85,7 @@ def build_graph(o: RunOptions) -> Graph:
              Node("head", "head", ("snake", "head", *common, *timing), o.rate, ("module/*/feedback", "world/clock"),
                   o.input_timeout)]
     for i in range(o.modules):
-        inputs = ("world/encoders",) if i % 2 else ("world/encoders", "head/shape")
+        inputs: tuple[str, ...] = ("world/encoders",) if i % 2 else ("world/encoders", "head/shape")
         if o.controller.startswith("cpg") and i % 2 == 0:
             inputs += ("module/i-2/neighbor", "module/i+2/neighbor")
         nodes.append(Node(f"module{i}", "module", ("snake", "module", "--index", str(i), *common, *timing),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import time
+from typing import Any
 from dataclasses import dataclass
 
 from deploy.inventory import Inventory
@@ -110,7 +111,7 @@ def snapshot(inv: Inventory, timeout: float = 2.0) -> dict:
     """The tokens alive now (liveliness query), by host, and each head's own view (its HeadStatus)."""
     from transport.messages import HeadStatus
     from transport.session import Decoded, Decoder, latest_per_key_subscriber
-    heads = {}
+    heads: dict[str, Any] = {}
     with operator_session(inv) as session:
         status = Decoded(latest_per_key_subscriber(session, keys.head_status(inv.robot)),
                          Decoder(inv.robot, HeadStatus))

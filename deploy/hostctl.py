@@ -348,8 +348,9 @@ def start(h: Host, old_services: list[str] | None = None) -> None:
 
 
 def status(h: Host) -> dict:
+    services: dict[str, str] = {}
     out = {"current": h.release_of(h.current), "previous": h.release_of(h.previous),
-           "releases": h.all_releases(), "services": {}}
+           "releases": h.all_releases(), "services": services}
     try:
         m = h.manifest()
     except OSError:
@@ -357,10 +358,10 @@ def status(h: Host) -> dict:
     for s in m["services"]:
         if m["service_manager"] == "systemd":
             r = subprocess.run(["systemctl", "is-active", s], capture_output=True, text=True)
-            out["services"][s] = r.stdout.strip() or "unknown"
+            services[s] = r.stdout.strip() or "unknown"
         else:
             pid = _read_pid(_pidfile(h, s))
-            out["services"][s] = "active" if pid and _alive(pid) else "inactive"
+            services[s] = "active" if pid and _alive(pid) else "inactive"
     return out
 
 

@@ -30,6 +30,8 @@ A TOML file (example: ``deploy/inventory.example.toml``)::
     [hosts.m0]
     address = "192.168.50.11"
     modules = [0, 1, 2]         # module indices this computer runs (one process each)
+    # motor_device = "/dev/snake-motor%i"  # the one device a module unit may open (%i: its index),
+                                           # or "socketcan"; none: the units see no device at all
 
 `load(path)` returns an :class:`Inventory` or raises :class:`InventoryError`
 listing every problem found (each one line: where, what, and what would be
@@ -63,7 +65,9 @@ TOP_KEYS = {"robot", "modules", "controller", "rate_hz", "input_timeout_s", "fee
 SSH_KEYS = {"user", "port", "key", "known_hosts"}
 HEAD_KEYS = {"host", "standby"}
 HOST_KEYS = {"address", "modules", "install_dir", "user", "port", "key", "known_hosts", "python",
-             "service_user"}
+             "service_user", "motor_device"}
+#: a module's motor device node (``%i``: the module index), or "socketcan" (a CAN interface, no device node)
+_MOTOR_DEVICE = re.compile(r"^(/dev/[A-Za-z0-9._/%-]+|socketcan)$")
 
 
 class InventoryError(ValueError):
@@ -89,6 +93,7 @@ class HostSpec:
     python: str
     service_user: str
     roles: tuple[str, ...]  # "router", "head", "standby", "module" (in that order)
+    motor_device: str | None = None  # the module units' one device (DeviceAllow=), or "socketcan"
 
 
 @dataclass(frozen=True)
@@ -263,6 +268,11 @@ def parse(text: str, path: str = "<inventory>", base_dir: Path | None = None) ->
         service_user = c.get(table, "service_user", str, where, "snake")
         if service_user is not None and not _USER.match(service_user):
             c.add(f"{where}.service_user: not a user name: {service_user!r}")
+        motor_device = c.get(table, "motor_device", str, where, None)
+        if motor_device is not None and not (_MOTOR_DEVICE.match(motor_device) and ".." not in motor_device
+                                             and motor_device.replace("%i", "").count("%") == 0):
+            c.add(f"{where}.motor_device: a device path under /dev/ (%i: the module index) or 'socketcan', "
+                  f"got {motor_device!r}")
         ssh_port = c.get(table, "port", int, where, ssh.get("port", 22))
         if isinstance(ssh_port, int) and not 1 <= ssh_port <= 65535:
             c.add(f"{where}.port: must be 1..65535, got {ssh_port}")
@@ -276,7 +286,8 @@ def parse(text: str, path: str = "<inventory>", base_dir: Path | None = None) ->
             places[spot] = name
         hosts[name] = dict(address=address, modules=tuple(sorted(indices)), install_dir=install_dir, user=user,
                            port=ssh_port, key=_path(key, base), known_hosts=_path(known, base),
-                           python=c.get(table, "python", str, where, python), service_user=service_user)
+                           python=c.get(table, "python", str, where, python), service_user=service_user,
+                           motor_device=motor_device)
 
     head = c.get(head_table, "host", str, "[head]", required="head" in data)
     standby = c.get(head_table, "standby", str, "[head]", None)

@@ -19,6 +19,7 @@ import sys
 import tempfile
 import threading
 import time
+from typing import Any
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -160,12 +161,12 @@ class StatusView:
         self.session, self.robot, self.n = session, robot, n_modules
         self.feedback_key = keys.all_feedback(robot)
         self.feedback_decoder = Decoder(robot, ModuleFeedback)
-        self.feedback = None
+        self.feedback: Any = None  # a Decoded while sampling, else None
         self.sample_until = 0.0
         self.next_sample = 0.0
         self.head = Decoded(latest_value_subscriber(session, keys.head_status(robot)), Decoder(robot, HeadStatus))
         self.modules: dict[int, tuple] = {}  # index -> (feedback, arrival)
-        self.head_status = None
+        self.head_status: tuple[Any, float] | None = None  # (HeadStatus, seen)
 
     def poll(self, now: float) -> None:
         from transport.session import Decoded, latest_per_key_subscriber
@@ -187,7 +188,7 @@ class StatusView:
     def summary(self, now: float) -> dict:
         fresh = [fb for fb, at in self.modules.values() if now - at < 2.5 * self.SAMPLE_EVERY]
         rates = sorted(fb.loop_rate_hz for fb in fresh)
-        statuses = {}
+        statuses: dict[str, int] = {}
         for fb in fresh:
             statuses[fb.status] = statuses.get(fb.status, 0) + 1
         head = self.head_status[0] if self.head_status and now - self.head_status[1] < 2.0 else None
@@ -296,7 +297,7 @@ def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None
                         if on_progress is not None:
                             on_progress(progress)
                 for run in sup.check():
-                    print(f"\nsnake launch: {run.node.name} exited {run.proc.returncode} "
+                    print(("\n" if tty else "") + f"snake launch: {run.node.name} exited {run.proc.returncode} "
                           f"(log {run.log_path})", file=sys.stderr)
                 now = time.monotonic()
                 view.poll(now)

@@ -19,12 +19,15 @@ Layout of a recording:
 - metadata ``run`` (the launcher's run options, when launched) and ``recording``
   (robot, counts, seq gaps) at the end.
 
-Files are written without chunks by default: every message is its own record in the data
-section, flushed every ``FLUSH_EVERY`` s, so a crash loses at most that much and a file cut
-at any byte still yields every message record that ends before the cut
-(``iter_recording`` reads with the library's streaming reader and stops quietly at the
-cut). ``--chunked`` writes zstd chunks instead (smaller, indexed; a cut loses the chunk it
-falls in).
+Files are chunked and indexed by default: zstd chunks with a message index per chunk, and
+at the end a summary (schemas, channels, statistics, chunk and metadata indexes, summary
+offsets), so readers seek by time and topic (``mcap info`` reports every count). The
+recorder flushes every ``FLUSH_EVERY`` s, which closes the open chunk: a crash loses at most
+that much, and a file cut at any byte still yields every message of the chunks that end
+before the cut (``iter_recording`` reads with the library's streaming reader and stops
+quietly at the cut). ``--no-chunk`` writes every message as its own record in the data
+section instead (no compression, no message index: a cut loses only the record it falls
+in), still with a summary.
 """
 from __future__ import annotations
 
@@ -35,7 +38,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from transport import keys, protocol
-from transport.schema import json_schema, pack
+from transport.schema import json_schema, pack, schema_of
 
 PROFILE = "snake-shape-control"
 LIVELINESS_SCHEMA = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "Liveliness",
@@ -43,6 +46,7 @@ LIVELINESS_SCHEMA = {"$schema": "https://json-schema.org/draft/2020-12/schema", 
                      "type": "object", "properties": {"alive": {"type": "boolean"}},
                      "required": ["alive"], "additionalProperties": False}
 FLUSH_EVERY = 0.2  # s
+CHUNK_SIZE = 256 * 1024  # bytes of messages at most per chunk (a flush closes it sooner)
 JSON_ENCODING, RAW_ENCODING = "json", "msgpack"
 
 
@@ -63,15 +67,17 @@ def to_json_bytes(wire: Any) -> bytes | None:
 class McapLog:
     """Writes our layout; ``add(key, payload, log_ns)`` takes the raw msgpack bytes of a key."""
 
-    def __init__(self, path: str | Path, chunked: bool = False, library: str = "snake record"):
-        from mcap.writer import CompressionType, Writer
+    def __init__(self, path: str | Path, chunked: bool = True, library: str = "snake record"):
+        from mcap.writer import CompressionType, IndexType, Writer
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
-        self.writer = Writer(self._file, chunk_size=256 * 1024,
+        self.chunked = chunked
+        self.writer = Writer(self._file, chunk_size=CHUNK_SIZE,
                              compression=CompressionType.ZSTD if chunked else CompressionType.NONE,
-                             use_chunking=chunked)
+                             index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
+                             use_chunking=chunked, use_statistics=True, use_summary_offsets=True)
         self.writer.start(profile=PROFILE, library=library)
         self.schemas: dict[str, int] = {}
         self.channels: dict[tuple[str, str], int] = {}
@@ -107,13 +113,13 @@ class McapLog:
             wire = None
         data = to_json_bytes(wire) if cls is not None else None
         stamp, seq = 0.0, 0
-        if data is not None:
+        if data is not None and cls is not None:
             stamp, seq = wire.get("stamp", 0.0), wire.get("seq", 0)
             if not isinstance(stamp, float) or not 0.0 <= stamp < 1e10:
                 stamp = 0.0
             if type(seq) is not int or seq < 0:
                 seq = 0
-            cid = self._channel(key, JSON_ENCODING, self._schema(cls.SCHEMA.name, json_schema(cls)))
+            cid = self._channel(key, JSON_ENCODING, self._schema(schema_of(cls).name, json_schema(cls)))
             last = self.last_seq.get(key)
             if last is not None and seq > last + 1:
                 self.gaps += seq - last - 1

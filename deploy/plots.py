@@ -36,6 +36,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,10 @@ def from_recording(path: Path, simulate: bool = True) -> RunData:
     from deploy.mcap_io import iter_recording, read_metadata
 
     meta = read_metadata(path).get("run")
-    shapes, feedback, commands, encoders = [], {}, [], []
+    shapes: list = []
+    feedback: dict = {}
+    commands: list = []
+    encoders: list = []
     seen_shape, seen_fb = set(), set()
     lockstep = meta is None or meta.get("mode", "lockstep") == "lockstep"
     n_modules = int(meta["modules"]) if meta else 0
@@ -180,9 +184,13 @@ def resimulate(meta: dict, per_tick: list[dict]) -> dict:
         return command
 
     frames, every = _frame_recorder(len(per_tick) * dt, dt)
+
+    def on_tick(world: Any, tick: int, markers: Any) -> None:
+        if (tick + 1) % every == 0:
+            frames.append((world.t, markers.copy()))
+
     result = run_loop(config, init, source, controller_params(config.controller, config.overrides).wave.omega_t,
-                      on_tick=lambda world, tick, markers: frames.append((world.t, markers.copy()))
-                      if (tick + 1) % every == 0 else None)
+                      on_tick=on_tick)
     first = result.snapshots[0]
     return {"pegs_xy": result.pegs_xy, "peg_radius": result.peg_radius, "field_radius": result.field_radius,
             "frames": [first] + frames, "path": result.trajectory_xy, "path_t": result.trajectory_t,
@@ -238,9 +246,12 @@ def rerun_trial(record: dict, simulate: bool = True) -> RunData:
 
     dt = config.control_dt
     frames, every = _frame_recorder(record["sim_time_s"], dt)
-    result = run_loop(config, init, in_process_source(step, config.robot, dt), ctrl.omega_t,
-                      on_tick=lambda world, tick, markers: frames.append((world.t, markers.copy()))
-                      if (tick + 1) % every == 0 else None)
+
+    def on_tick(world: Any, tick: int, markers: Any) -> None:
+        if (tick + 1) % every == 0:
+            frames.append((world.t, markers.copy()))
+
+    result = run_loop(config, init, in_process_source(step, config.robot, dt), ctrl.omega_t, on_tick=on_tick)
     trace = ctrl.trace()
     data.shape_t = np.array(trace["t"])
     data.windows = [[(w["start"], w["end"], w["omega_s"], w["amplitude"]) for w in ws] for ws in trace["windows"]]
@@ -375,9 +386,15 @@ def _draw_field(ax, world: dict) -> None:
     ax.set_aspect("equal")
 
 
+def _world(data: RunData) -> dict:
+    if data.world is None:
+        raise ValueError(f"{data.title}: no world path in this run's data (nothing to draw)")
+    return data.world
+
+
 def plot_top_view(data: RunData, path: Path) -> Path:
     plt = _plt()
-    world = data.world
+    world = _world(data)
     fig, ax = plt.subplots(figsize=(7, 7))
     _draw_field(ax, world)
     frames = world["frames"]
@@ -400,7 +417,7 @@ def animate(data: RunData, path: Path, fps: int = 10) -> Path:
     plt = _plt()
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    world = data.world
+    world = _world(data)
     frames = world["frames"]
     fig, ax = plt.subplots(figsize=(5, 5))
     _draw_field(ax, world)

@@ -4,7 +4,8 @@ A separate process with its own session, so recording never runs on a control
 loop's thread or GIL. The subscriber's callback only stamps the receive time and
 appends ``(ns, key, bytes)`` to a deque (no decoding, no I/O, no Zenoh call);
 the main thread wakes every ``--period`` s, converts what waits to JSON and writes
-it, and flushes the file every ``FLUSH_EVERY`` s. Publishers use congestion DROP,
+it, and flushes the file every ``FLUSH_EVERY`` s (closing the open chunk: files are
+chunked and indexed unless ``--no-chunk``). Publishers use congestion DROP,
 so even a stalled recorder could only lose its own copies, never block a sender;
 lost copies show as ``seq`` gaps in the final ``recording`` metadata.
 
@@ -34,7 +35,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, default=None, help="the MCAP file (default: snake-<robot>-<time>.mcap)")
     ap.add_argument("--id", default=TOOL_ID, help="this recorder's liveliness id (alive/tool/<id>)")
     ap.add_argument("--duration", type=positive, default=None, help="stop after this many s (default: on a signal)")
-    ap.add_argument("--chunked", action="store_true", help="zstd chunks with an index (a crash loses the open chunk)")
+    ap.add_argument("--chunk", dest="chunked", action=argparse.BooleanOptionalAction, default=True,
+                    help="zstd chunks with a message index (default); --no-chunk: one record per message, "
+                         "uncompressed, no message index (a crash loses only the record it cuts)")
     ap.add_argument("--meta", type=json_object, default=None, help="run description stored as metadata 'run'")
     ap.add_argument("--period", type=positive, default=0.05, help="s between writes of what was received")
     add_config_arguments(ap, mode_flag="--zenoh-mode")

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from typing import Any
 
 from deploy import certs as certs_mod
 from deploy import tcp_tuning
@@ -141,7 +142,7 @@ def access_control(inv: Inventory) -> dict:
          "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
          "key_exprs": [everything]},
     ]
-    subjects = [{"id": "operator", "cert_common_names": [certs_mod.common_name(r, certs_mod.OPERATOR)]}]
+    subjects: list[dict[str, Any]] = [{"id": "operator", "cert_common_names": [certs_mod.common_name(r, certs_mod.OPERATOR)]}]
     policies = []
     heads = {inv.head} | ({inv.standby} if inv.standby else set())
     for name in sorted(inv.hosts):
@@ -187,8 +188,8 @@ def identities(inv: Inventory) -> list[certs_mod.Identity]:
     """One certificate per host (names it is dialled by) and one for the operator."""
     out = []
     for name, host in sorted(inv.hosts.items()):
-        addresses = (host.address,) if _is_ip(host.address) else ()
-        dns = (name,) + (() if _is_ip(host.address) else (host.address,))
+        addresses: tuple[str, ...] = (host.address,) if _is_ip(host.address) else ()
+        dns: tuple[str, ...] = (name,) + (() if _is_ip(host.address) else (host.address,))
         if name == inv.head:
             addresses += ("127.0.0.1",)
             dns += ("localhost",)
@@ -243,6 +244,7 @@ def unit(inv: Inventory, host: HostSpec, description: str, argv: list[str], kind
         f"WorkingDirectory={layout.current}",
         f'Environment="ZENOH_RUNTIME={ZENOH_RUNTIME}"',
         "Environment=PYTHONUNBUFFERED=1",
+        "Environment=PYTHONDONTWRITEBYTECODE=1",
         f"ExecStart={exec_line(argv)}",
         "Restart=on-failure",
         "RestartSec=1",
@@ -255,17 +257,75 @@ def unit(inv: Inventory, host: HostSpec, description: str, argv: list[str], kind
         "StandardOutput=journal",
         "StandardError=journal",
         f"SyslogIdentifier={identifier}",
-        "NoNewPrivileges=yes",
-        "ProtectSystem=strict",
-        "ProtectHome=yes",
-        "PrivateTmp=yes",
-        f"ReadOnlyPaths={host.install_dir}",
+        *sandbox(host, kind),
         "",
         "[Install]",
         "WantedBy=multi-user.target",
         "",
     ]
     return "\n".join(lines)
+
+
+#: address families every process needs: TCP/TLS (IPv4, IPv6), local sockets, netlink (interface lookup)
+ADDRESS_FAMILIES = "AF_INET AF_INET6 AF_UNIX AF_NETLINK"
+STATE_DIRECTORY = "snake"  # /var/lib/snake, the processes' one writable place besides their private /tmp
+
+
+def sandbox(host: HostSpec, kind: str) -> list[str]:
+    """systemd hardening of one unit (``systemd-analyze security`` scores it; tests/test_deploy_units.py).
+
+    A process reads its release and TLS files, talks Zenoh over TCP/TLS, and writes only
+    its journal, its private /tmp and the state directory. No capability, no setuid, no
+    namespaces, no kernel tunables, no W+X memory (CPython, numpy and zenoh run without it).
+    The router and the head see no device at all; a module unit whose host names a
+    ``motor_device`` sees that one node (serial adapter: ``DeviceAllow=``, group ``dialout``)
+    or gets CAN sockets (``socketcan``), and nothing else.
+    """
+    device = host.motor_device if kind == "module" else None
+    families = ADDRESS_FAMILIES + (" AF_CAN" if device == "socketcan" else "")
+    node = device if device not in (None, "socketcan") else None
+    lines = [
+        "NoNewPrivileges=yes",
+        "CapabilityBoundingSet=",
+        "AmbientCapabilities=",
+        "ProtectSystem=strict",
+        "ProtectHome=yes",
+        "PrivateTmp=yes",
+        "PrivateMounts=yes",
+        f"ReadOnlyPaths={host.install_dir}",
+        f"StateDirectory={STATE_DIRECTORY}",
+        "StateDirectoryMode=0750",
+        f"ReadWritePaths=/var/lib/{STATE_DIRECTORY}",
+        "UMask=0077",
+        "ProtectKernelTunables=yes",
+        "ProtectKernelModules=yes",
+        "ProtectKernelLogs=yes",
+        "ProtectControlGroups=yes",
+        "ProtectClock=yes",
+        "ProtectHostname=yes",
+        "ProtectProc=invisible",
+        "ProcSubset=pid",
+        f"RestrictAddressFamilies={families}",
+        "RestrictNamespaces=yes",
+        "RestrictRealtime=yes",
+        "RestrictSUIDSGID=yes",
+        "LockPersonality=yes",
+        "MemoryDenyWriteExecute=yes",
+        "RemoveIPC=yes",
+        "PrivateIPC=yes",
+        "KeyringMode=private",
+        "SystemCallArchitectures=native",
+        "SystemCallFilter=@system-service",
+        "SystemCallFilter=~@privileged @resources @mount @swap @reboot @raw-io @module @obsolete @cpu-emulation "
+        "@debug",
+        "SystemCallErrorNumber=EPERM",
+    ]
+    if node is None:
+        lines += ["PrivateDevices=yes", "PrivateUsers=yes"]
+    else:  # the real /dev, closed but for the motor's node; group dialout owns serial adapters
+        lines += ["PrivateDevices=no", "DevicePolicy=closed", f"DeviceAllow={node} rw",
+                  "SupplementaryGroups=dialout"]
+    return lines
 
 
 @dataclass(frozen=True)

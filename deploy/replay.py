@@ -34,6 +34,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from deploy.args import positive
 
@@ -117,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
                     print("snake replay: no head came up", file=sys.stderr)
                     return 1
                 time.sleep(0.2)  # its subscriptions reach us with its token; a margin for the rest
-            pubs: dict[str, object] = {}
+            pubs: dict[str, Any] = {}
             t0, wall0 = records[0].log_time, time.monotonic()
             for r in records:
                 if stop:

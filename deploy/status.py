@@ -20,6 +20,7 @@ import argparse
 import json
 import sys
 import time
+from typing import Any
 
 from deploy.args import positive
 
@@ -56,8 +57,8 @@ class StatusModel:
         self.head_shape = Decoded(latest_value_subscriber(session, keys.head_shape(robot)),
                                   Decoder(robot, ShapeState, check_replay=False))
         self.modules: dict[int, tuple] = {}  # index -> (feedback, when a new seq was last seen)
-        self.status = None  # (HeadStatus, seen)
-        self.shape = None  # (ShapeState, seen)
+        self.status: tuple[Any, float] | None = None  # (HeadStatus, seen)
+        self.shape: tuple[Any, float] | None = None  # (ShapeState, seen)
 
     def poll(self, now: float) -> None:
         self.watcher.poll(now)

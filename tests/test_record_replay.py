@@ -6,8 +6,9 @@ real processes over Zenoh on loopback) is shared by the tests:
 - the MCAP file reads back with the `mcap` library's own reader: one channel per key,
   each with its message type's JSON schema, every message strictly valid and bit-exact
   against msgpack;
-- cut at many byte offsets (a crash mid-run), it still yields exactly the messages whose
-  records end before the cut;
+- cut at many byte offsets (a crash mid-run), it still yields exactly the messages of the
+  chunks that end before the cut (the default, chunked layout), or of the records that end
+  before it (the ``--no-chunk`` layout);
 - replayed into a head alone (recorded clock and feedback, no modules, no world), the head
   makes the same broadcasts, field for field, as in the recorded run;
 - `snake plot` re-runs the physics with the recorded commands: the path equals the run's,
@@ -139,26 +140,42 @@ def test_mcap_has_a_channel_per_key_with_its_schema(run):
     assert len(shape_by_tick(tmp / "run.mcap")) >= ticks + 1 - gaps
 
 
-def _message_record_ends(data: bytes) -> list[int]:
-    """Byte offset just past each Message record (opcode 0x05) of an unchunked MCAP file."""
+def _record_ends(data: bytes, wanted: int) -> list[int]:
+    """Byte offset just past each top-level record with opcode ``wanted`` (0x05 message, 0x06 chunk)."""
     ends, pos = [], 8  # after the magic
     while pos + 9 <= len(data):
         opcode, length = data[pos], struct.unpack_from("<Q", data, pos + 1)[0]
         pos += 9 + length
-        if opcode == 0x05:
+        if opcode == wanted:
             ends.append(pos)
         if opcode == 0x02:  # footer
             break
     return ends
 
 
+def _unchunked_copy(source, path) -> None:
+    """The recording again, written with --no-chunk's layout (one record per message)."""
+    from deploy.mcap_io import McapLog, iter_recording
+
+    log = McapLog(path, chunked=False)
+    for r in iter_recording(source):
+        if r.schema == "Liveliness":
+            log.add_token(r.topic, r.value["alive"], r.log_time)
+        else:
+            log.add(r.topic, r.wire_bytes(), r.log_time)
+    log.close()
+
+
 def test_a_truncated_file_yields_every_complete_message_before_the_cut(run, tmp_path):
     from deploy.mcap_io import iter_recording
 
     tmp, _ = run
-    full = (tmp / "run.mcap").read_bytes()
-    everything = list(iter_recording(tmp / "run.mcap"))
-    ends = _message_record_ends(full)
+    plain = tmp_path / "plain.mcap"
+    _unchunked_copy(tmp / "run.mcap", plain)
+    full = plain.read_bytes()
+    everything = list(iter_recording(plain))
+    assert everything == list(iter_recording(tmp / "run.mcap"))
+    ends = _record_ends(full, 0x05)
     assert len(ends) == len(everything) > 1000
     rng = random.Random(9)
     cuts = [9, 200, ends[0], ends[0] - 1, ends[10] + 3, ends[len(ends) // 2], ends[len(ends) // 2] - 5,
@@ -170,6 +187,33 @@ def test_a_truncated_file_yields_every_complete_message_before_the_cut(run, tmp_
         complete = sum(1 for e in ends if e <= cut)
         assert len(got) == complete, f"cut at {cut}: {len(got)} messages, {complete} complete before it"
         assert got == everything[:complete]
+
+
+def test_a_truncated_chunked_file_yields_every_message_of_the_chunks_before_the_cut(run, tmp_path):
+    """The default layout: a cut loses the chunk it falls in (at most one flush period), nothing before it."""
+    from deploy.mcap_io import iter_recording
+
+    tmp, _ = run
+    full = (tmp / "run.mcap").read_bytes()
+    everything = list(iter_recording(tmp / "run.mcap"))
+    ends = _record_ends(full, 0x06)
+    assert len(ends) > 3, "a 1 s run flushed every 0.2 s has several chunks"
+    counts = []
+    for end in ends:  # a cut just after a chunk keeps it whole
+        part = tmp_path / f"chunk{end}.mcap"
+        part.write_bytes(full[:end])
+        got = list(iter_recording(part))
+        assert got == everything[:len(got)]
+        counts.append(len(got))
+    assert counts == sorted(set(counts)) and counts[0] > 0 and counts[-1] == len(everything)
+    rng = random.Random(9)
+    bounds = [0] + ends
+    for k in [rng.randrange(len(ends)) for _ in range(6)] + [0, len(ends) - 1]:
+        cut = rng.randrange(bounds[k] + 1, ends[k])  # inside chunk k
+        part = tmp_path / f"cut{cut}.mcap"
+        part.write_bytes(full[:cut])
+        got = list(iter_recording(part))
+        assert got == everything[:counts[k - 1] if k else 0], f"cut at {cut} inside chunk {k}"
 
 
 def test_replay_into_the_head_alone_reproduces_its_broadcasts(run, tmp_path):

@@ -1,8 +1,8 @@
-"""`snake status` against a running robot (issue 9): every module listed, a killed one down within a second.
+"""`snake status` against a running robot: every module listed, a killed one down within a second.
 
 A realtime `snake launch` (world, head, modules: real processes; fewer than 18 modules
-and 100 Hz so the suite stays light on a loaded 2-core machine; 18 by hand, see the
-issue's closing notes). `snake status --once --json` must list every module up with its
+and 100 Hz so the suite stays light on a loaded 2-core machine; a full 18-module robot
+is checked by hand). `snake status --once --json` must list every module up with its
 loop rate, torque and the head's state; a streaming `snake status --json` watching while
 one module is SIGKILLed must show it down within 1 s of the kill, and only it.
 """

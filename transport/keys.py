@@ -55,7 +55,7 @@ def robot_name(name: str) -> str:
     return name
 
 
-def module_index(index: int) -> int:
+def module_index(index: object) -> int:
     """Return ``index`` if it is a module index 0..255 (not a bool), else raise."""
     if type(index) is not int or not 0 <= index <= MAX_INDEX:
         raise BadKey(f"invalid module index {index!r}: an int 0..{MAX_INDEX}")

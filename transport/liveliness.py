@@ -82,6 +82,9 @@ class LivelinessWatcher:
             except keys.BadKey:
                 self.ignored += 1
                 continue
+            if info.ident is None:  # a data key, not a token
+                self.ignored += 1
+                continue
             before = self.table.get((info.role, info.ident))
             self.table = apply_event(self.table, info.role, info.ident, alive, now)
             after = self.table[(info.role, info.ident)]

@@ -185,8 +185,10 @@ class Schema:
     doc: str = ""
     field_names: frozenset[str] = frozenset()
     checkers: tuple = ()  # (name, spec, fast_ok) per field, see _compile
-    fast: Callable[[dict], bool] | None = None  # all fields' quick tests in one function (_compile)
-    build: Callable[[dict], Any] | None = None  # the message of a checked wire map
+    #: all fields' quick tests in one function (_compile)
+    fast: Callable[[dict], bool] = dataclasses.field(init=False, repr=False, compare=False)
+    #: the message of a checked wire map
+    build: Callable[[dict], Any] = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "field_names", frozenset(f.name for f in self.fields))
@@ -194,6 +196,10 @@ class Schema:
         object.__setattr__(self, "checkers", checkers)
         object.__setattr__(self, "fast", fast)
         object.__setattr__(self, "build", build)
+
+
+def _frozen_dataclass(cls: Any) -> bool:
+    return isinstance(cls, type) and dataclasses.is_dataclass(cls) and getattr(cls, "__dataclass_params__").frozen
 
 
 def message(name: str, version: int, invariants: tuple[Invariant, ...] = ()):
@@ -206,8 +212,8 @@ def message(name: str, version: int, invariants: tuple[Invariant, ...] = ()):
     if type(version) is not int or version < 1:
         raise ValueError("version must be an int >= 1")
 
-    def wrap(cls: type) -> type:
-        if not (dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen):
+    def wrap(cls: Any) -> Any:
+        if not _frozen_dataclass(cls):
             raise TypeError(f"{cls.__name__} must be a frozen dataclass")
         specs = []
         for f in dataclasses.fields(cls):
@@ -493,9 +499,17 @@ def from_wire(schema: Schema, wire: Any) -> Any:
     return schema.build(wire)  # fields are checked: skip the frozen __init__'s setattr calls
 
 
+def schema_of(cls: type) -> Schema:
+    """The wire declaration of a message type (set by :func:`message`)."""
+    schema = getattr(cls, "SCHEMA", None)
+    if not isinstance(schema, Schema):
+        raise TypeError(f"{cls.__name__} is not a message type (no @message)")
+    return schema
+
+
 def decode(data: Any, cls: type, max_bytes: int = DEFAULT_MAX_BYTES) -> Any:
     """Strictly decode bytes into a ``cls`` message or raise MessageError."""
-    return from_wire(cls.SCHEMA, unpack(data, max_bytes))
+    return from_wire(schema_of(cls), unpack(data, max_bytes))
 
 
 # -- descriptions ---------------------------------------------------------------
@@ -504,7 +518,7 @@ _JSON_TYPES = {FLOAT: "number", INT: "integer", BOOL: "boolean", STR: "string"}
 
 def json_schema(cls: type) -> dict[str, Any]:
     """A JSON Schema of the wire map (for MCAP channels and Foxglove)."""
-    schema: Schema = cls.SCHEMA
+    schema = schema_of(cls)
     props: dict[str, Any] = {
         TAG_MSG: {"const": schema.name},
         TAG_VERSION: {"const": schema.version},
@@ -560,7 +574,7 @@ def _json_scalar(spec: FieldSpec, kind: str) -> dict[str, Any]:
 
 def markdown_table(cls: type) -> str:
     """The field table PROTOCOL.md shows for ``cls`` (a test keeps them in sync)."""
-    schema: Schema = cls.SCHEMA
+    schema = schema_of(cls)
     rows = [f"`{schema.name}` version {schema.version}", "",
             "| field | kind | unit | range | length | meaning |",
             "|---|---|---|---|---|---|"]

@@ -47,7 +47,7 @@ class Staleness:
 
     def is_stale(self, now: float) -> bool:
         """True if no data, data older than ``timeout``, or still recovering."""
-        if self.age(now) > self.timeout:
+        if self.fresh_since is None or self.age(now) > self.timeout:
             return True
         return now - self.fresh_since < self.recover_after
 
@@ -107,7 +107,8 @@ class DelayBaseline:
         sample = now - stamp
         if self.baseline is None:
             return replace(self, baseline=sample, updated=now)
-        allowed = self.baseline + self.drift * max(0.0, now - self.updated)
+        elapsed = 0.0 if self.updated is None else max(0.0, now - self.updated)
+        allowed = self.baseline + self.drift * elapsed
         return replace(self, baseline=min(sample, allowed), updated=now)
 
     def excess(self, stamp: float, now: float) -> float:
