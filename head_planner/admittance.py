@@ -11,10 +11,10 @@ import cmath
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import TypeVar
+from typing import TYPE_CHECKING, Any, overload
 
-#: a float, or a numpy array of them: the step is elementwise arithmetic (no numpy needed here)
-Value = TypeVar("Value")
+if TYPE_CHECKING:  # a float, or a numpy array of them: the step is elementwise arithmetic (no numpy at run time)
+    import numpy as np
 
 
 @dataclass(frozen=True)
@@ -58,10 +58,20 @@ def zoh_step_matrices(gains: Admittance, dt: float) -> tuple[float, float, float
     return p11, p12, p21, p22, g1, g2
 
 
+@overload
 def admittance_step(
-    deviation: Value, rate: Value, force: Value, gains: Admittance, dt: float
-) -> tuple[Value, Value]:
-    """Advance eq. (7) by dt under a force held constant over the step."""
+    deviation: float, rate: float, force: float, gains: Admittance, dt: float
+) -> tuple[float, float]: ...
+
+
+@overload
+def admittance_step(
+    deviation: np.ndarray, rate: np.ndarray, force: float | np.ndarray, gains: Admittance, dt: float
+) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def admittance_step(deviation: Any, rate: Any, force: Any, gains: Admittance, dt: float) -> tuple[Any, Any]:
+    """Advance eq. (7) by dt under a force held constant over the step (floats or numpy arrays)."""
     p11, p12, p21, p22, g1, g2 = zoh_step_matrices(gains, dt)
     return (
         p11 * deviation + p12 * rate + g1 * force,

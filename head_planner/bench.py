@@ -19,6 +19,7 @@ from head_planner.cpg import CentralFeedback, NeighborPhase, initial_oscillators
 from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
 from head_planner.module_side import joint_setpoint
+from head_planner.params import CPGParams, ShapeParams
 from head_planner.shape_state import initial_shape_state
 
 TARGETS_US = {"head_step": 100.0, "module_setpoint": 20.0}
@@ -37,6 +38,7 @@ def _median_us(fn, batches: int, per_batch: int) -> float:
 def bench_shape(name: str, n_modules: int, batches: int, per_batch: int, dt: float = 0.005) -> dict:
     joint_s = active_joint_arc_lengths(n_modules)
     params = controller_params(name)
+    assert isinstance(params, ShapeParams), f"{name} is not a shape-based controller"
     rng = np.random.default_rng(0)
     state = initial_shape_state(params, joint_s, 0.0)
     for k in range(1, 400):
@@ -59,6 +61,7 @@ def bench_shape(name: str, n_modules: int, batches: int, per_batch: int, dt: flo
 def bench_cpg(name: str, n_modules: int, batches: int, per_batch: int, dt: float = 0.005) -> dict:
     joint_s = active_joint_arc_lengths(n_modules)
     params = controller_params(name)
+    assert isinstance(params, CPGParams), f"{name} is not a CPG"
     eps0 = nominal_offset(params, uniform_spacing(joint_s))
     osc = initial_oscillators(params, joint_s)
     msgs = [NeighborPhase(o.phase, 0.1, o.offset) for o in osc]

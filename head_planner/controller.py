@@ -7,11 +7,12 @@ of names and parameters is head_planner.presets.
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
 from head_planner.cpg import (
-    CentralFeedback, NeighborPhase, initial_oscillators, nominal_offset, uniform_spacing,
+    CentralFeedback, NeighborPhase, Oscillator, initial_oscillators, nominal_offset, uniform_spacing,
 )
 from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
@@ -25,6 +26,10 @@ from head_planner.windows import windows_on_body
 class InProcessController:
     """One controller for one robot, head and modules in this process."""
 
+    #: `params` as the one kind it is: set in __init__ for a CPG or a shape-based controller only
+    _cpg: CPGParams
+    _shape: ShapeParams
+
     def __init__(self, name: str, params: ShapeParams | CPGParams, joint_s: np.ndarray, record: bool = False):
         self.name, self.params = name, params
         self.joint_s = np.asarray(joint_s, dtype=float)
@@ -35,14 +40,17 @@ class InProcessController:
         wave = params.wave
         # running [amplitude min, max, ωs min, max, |phase deviation| max], from the nominal wave
         self._excursions = [wave.amplitude, wave.amplitude, wave.omega_s, wave.omega_s, 0.0]
-        if self.is_cpg:
+        if isinstance(params, CPGParams):
+            self._cpg = params
             self.eps0 = nominal_offset(params, uniform_spacing(self.joint_s))
             self.central = CentralFeedback(self.eps0, 0.0, 0.0)
-            self.oscillators = None
+            self.oscillators: list[Oscillator] | None = None
             self.messages: list[NeighborPhase] = []
             self.spacing = uniform_spacing(self.joint_s)
             # Ωt of the mean oscillator phase: mean φ_i = Ωt + π/2 - ωs,0 mean s_i at the nominal wave
             self._mean_phase_to_omega_t = params.wave.omega_s * float(np.mean(self.joint_s)) - math.pi / 2
+        else:
+            self._shape = params
 
     @property
     def omega_t(self) -> float:
@@ -64,31 +72,32 @@ class InProcessController:
 
     def _shape_step(self, torques: np.ndarray, t: float, dt: float) -> np.ndarray:
         if self.state is None:
-            self.state = initial_shape_state(self.params, self.joint_s, t)
-        setpoints = np.array([joint_setpoint(self.state, self.params, s, t) for s in self.joint_s])
+            self.state = initial_shape_state(self._shape, self.joint_s, t)
+        setpoints = np.array([joint_setpoint(self.state, self._shape, s, t) for s in self.joint_s])
         self._track_shape(self.state)
         if self.record:
             self._record(t, setpoints)
-        self.state = head_step(self.state, self.params, self.joint_s, torques, t + dt, dt)
+        self.state = head_step(self.state, self._shape, self.joint_s, torques, t + dt, dt)
         return setpoints
 
     def _cpg_step(self, angles: np.ndarray, torques: np.ndarray, t: float, dt: float) -> np.ndarray:
         if self.oscillators is None:
-            self.oscillators = initial_oscillators(self.params, self.joint_s, t - dt)
+            self.oscillators = initial_oscillators(self._cpg, self.joint_s, t - dt)
             self.messages = [NeighborPhase(o.phase, 0.0, o.offset) for o in self.oscillators]
+        oscillators = self.oscillators
         n = len(self.joint_s)
         previous_messages = list(self.messages)  # Jacobi: everyone reads last tick's messages
         setpoints = np.empty(n)
         for i in range(n):
-            self.oscillators[i], setpoints[i], self.messages[i] = cpg_joint_update(
-                self.oscillators[i], self.params, self.eps0, self.central, float(torques[i]), float(angles[i]),
+            oscillators[i], setpoints[i], self.messages[i] = cpg_joint_update(
+                oscillators[i], self._cpg, self.eps0, self.central, float(torques[i]), float(angles[i]),
                 previous_messages[i - 1] if i > 0 else None,
                 previous_messages[i + 1] if i + 1 < n else None, dt)
         self._track_cpg(t)
         if self.record:
             self._record(t, setpoints)
         # the head: this tick's feedback -> the global offset the modules use next tick
-        self.central = central_feedback_step(self.central, self.params, self.eps0, torques, angles, dt)
+        self.central = central_feedback_step(self.central, self._cpg, self.eps0, torques, angles, dt)
         return setpoints
 
     def _record(self, t: float, setpoints: np.ndarray) -> None:
@@ -101,6 +110,7 @@ class InProcessController:
             tr["windows"].append([])
             return
         st = self.state
+        assert st is not None  # recorded after the shape step has made it
         tr["phase"].append(float(st.temporal_phase))
         tr["n_windows"].append(windows_on_body(st.edges))
         tr["windows"].append([
@@ -111,7 +121,7 @@ class InProcessController:
 
     def _track_shape(self, st: ShapeState) -> None:
         """Fold the commanded state into the excursions: windows overlapping 0 < s < 1 only."""
-        ex, compliant = self._excursions, self.params.compliant
+        ex, compliant = self._excursions, self._shape.compliant
         if "amplitude" in compliant or "omega_s" in compliant:
             edges = st.edges  # window j spans edges[j]..edges[j+1]; sorted, so the body's are a slice
             lo = max(int(np.searchsorted(edges, 0.0, side="right")) - 1, 0)
@@ -128,19 +138,21 @@ class InProcessController:
 
     def _cpg_temporal_phase(self) -> float:
         """Ωt of the CPG: the mean oscillator phase, shifted so the nominal wave gives ωT t + initial phase."""
-        return math.fsum(o.phase for o in self.oscillators) / len(self.oscillators) + self._mean_phase_to_omega_t
+        oscillators = self.oscillators or []  # set by the first step
+        return math.fsum(o.phase for o in oscillators) / len(oscillators) + self._mean_phase_to_omega_t
 
     def _track_cpg(self, t: float) -> None:
         """Fold the oscillators (at time t) into the excursions."""
-        ex, oscillators = self._excursions, self.oscillators
+        ex, oscillators = self._excursions, self.oscillators or []
         for o in oscillators:
             if o.amplitude < ex[0]:
                 ex[0] = o.amplitude
             elif o.amplitude > ex[1]:
                 ex[1] = o.amplitude
-        if self.params.feedback == "central":
+        lags: Sequence[float]
+        if self._cpg.feedback == "central":
             lags = (self.central.offset,)
-        elif self.params.feedback == "decentral":
+        elif self._cpg.feedback == "decentral":
             lags = [o.offset for o in oscillators[:-1]]  # the last joint has no next one
         else:
             lags = ()

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Collection
 
 from head_planner.admittance import Admittance, admittance_step
 from head_planner.params import CPGParams
@@ -68,7 +68,7 @@ def nominal_offset(params: CPGParams, joint_spacing: float) -> float:
     return params.wave.omega_s * joint_spacing
 
 
-def uniform_spacing(joint_s: Sequence[float]) -> float:
+def uniform_spacing(joint_s: Collection[float]) -> float:
     """δs of evenly spaced joints; the CPG's one ε needs even spacing."""
     s = [float(x) for x in joint_s]
     gaps = [b - a for a, b in zip(s, s[1:])]
@@ -77,7 +77,7 @@ def uniform_spacing(joint_s: Sequence[float]) -> float:
     return gaps[0]
 
 
-def initial_oscillators(params: CPGParams, joint_s: Sequence[float], t: float = 0.0) -> list[Oscillator]:
+def initial_oscillators(params: CPGParams, joint_s: Collection[float], t: float = 0.0) -> list[Oscillator]:
     """Oscillators on the steady serpenoid at time t (the trial's initial phase)."""
     eps0 = nominal_offset(params, uniform_spacing(joint_s))
     base = params.initial_phase + params.wave.omega_t * t + math.pi / 2

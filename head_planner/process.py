@@ -14,7 +14,7 @@ this file only decides when to run it and with which torques:
 
 HeadStatus goes out at about 10 Hz (alive modules, degraded, windows, rejections).
 
-Faults (issue 6, realtime): a module leaves the shape force (NaN torque) as
+Faults (realtime; docs/faults.md): a module leaves the shape force (NaN torque) as
 soon as its token is gone or its newest feedback is older than
 ``--feedback-timeout``, judged from the sender's stamp (a backlog read after
 a freeze is old, not fresh); it rejoins after ``--rejoin-after`` s of unbroken
@@ -96,21 +96,24 @@ class HeadState:
 
 
 def cpg_eps0(spec: HeadSpec) -> float:
+    assert isinstance(spec.params, CPGParams), "a CPG head's"
     return nominal_offset(spec.params, uniform_spacing(spec.joint_s))
 
 
 def initial_state(spec: HeadSpec, t0: float) -> HeadState:
     """The broadcast of the first tick, as the in-process controller starts."""
-    if spec.is_cpg:
+    if isinstance(spec.params, CPGParams):
         return HeadState(t0, central=CentralFeedback(cpg_eps0(spec), 0.0, 0.0))
     return HeadState(t0, shape=initial_shape_state(spec.params, spec.joint_s, t0))
 
 
 def step(spec: HeadSpec, state: HeadState, torques: np.ndarray, angles: np.ndarray, t: float, dt: float) -> HeadState:
     """The broadcast for t + dt from the feedback of time t (NaN torque: a missing module)."""
-    if spec.is_cpg:
+    if isinstance(spec.params, CPGParams):
+        assert state.central is not None, "a CPG head's state is its central feedback"
         central = central_feedback_step(state.central, spec.params, cpg_eps0(spec), torques, angles, dt)
         return HeadState(t + dt, central=central)
+    assert state.shape is not None, "a shape-based head's state is its shape"
     return HeadState(t + dt, shape=head_step(state.shape, spec.params, spec.joint_s, torques, t + dt, dt))
 
 
@@ -118,6 +121,7 @@ def to_message(state: HeadState, robot: str, sender: str, epoch: int, seq: int, 
                tick: int) -> messages.ShapeState:
     if state.central is not None:
         return wire.cpg_message(state.central, state.t, robot, sender, epoch, seq, stamp, tick)
+    assert state.shape is not None, "a state is a shape or a central feedback"
     return wire.shape_message(state.shape, robot, sender, epoch, seq, stamp, tick)
 
 
@@ -160,7 +164,7 @@ class HeadProcess:
         self.delays = Baselines()
         self.freshness: dict[int, Staleness] = {}  # active module -> freshness of its feedback
         self.used: frozenset[int] = frozenset()  # active modules whose torque is in the shape force
-        self.leader: tuple | None = None  # (msg, effective arrival) newest broadcast of the highest other epoch
+        self.leader: tuple[messages.ShapeState, float] | None = None  # (msg, effective arrival) newest broadcast of the highest other epoch
         self.top_epoch = -1  # highest epoch heard from another head
         self.shape_pub = declare_control_publisher(session, keys.head_shape(self.robot))
         self.status_pub = declare_status_publisher(session, keys.head_status(self.robot))
@@ -170,6 +174,7 @@ class HeadProcess:
         self.state: HeadState | None = None
         self.last_broadcast: messages.ShapeState | None = None
         self.next_status = 0.0
+        self.missed_ticks = 0  # realtime: control periods the loop missed
         self.token = declare_alive(session, self.robot, "head" if self.active else "standby", self.sender)
 
     def witnesses(self) -> tuple[int, ...]:
@@ -284,11 +289,13 @@ class HeadProcess:
 
     def take_over(self, reason: str, now: float) -> None:
         """Continue from the last state heard, dead-reckoned to now, with the next epoch."""
+        assert self.leader is not None, "a takeover follows a head it heard (takeover_reason)"
         msg, at = self.leader
         t = msg.t + (now - at)
         if msg.basis == "cpg":
             self.state = HeadState(t, central=wire.central_feedback(msg))
         else:
+            assert isinstance(self.spec.params, ShapeParams), "a shape broadcast is followed by a shape-based head"
             self.state = HeadState(t, shape=advance_state(wire.shape_state(msg), self.spec.params, t))
         old = self.epoch
         self.epoch = max(self.epoch, self.top_epoch) + 1
@@ -299,12 +306,14 @@ class HeadProcess:
                   followed=msg.sender, followed_epoch=msg.epoch, reason=reason, shape_age=now - at)
 
     def step_down(self, now: float) -> None:
+        assert self.leader is not None, "a head steps down for the higher epoch it heard (hear_head)"
         msg = self.leader[0]
         log_event(self.log, "step_down", now, epoch=self.epoch, higher_epoch=msg.epoch, by=msg.sender)
         self.set_role(False)
         self.used = frozenset()
 
     def broadcast(self, tick: int, now: float) -> None:
+        assert self.state is not None, "broadcast once there is a state"
         self.seq["shape"] += 1
         self.last_broadcast = to_message(self.state, self.robot, self.sender, self.epoch, self.seq["shape"],
                                          now, tick)
@@ -355,7 +364,7 @@ def run_lockstep(h: HeadProcess, stop: StopFlag) -> None:
     spec, args = h.spec, h.args
     while not stop and h.clock is None:  # the world's first tick sets the time of the initial state
         h.collect(0.1)
-    if stop:
+    if stop or h.clock is None:
         return
     h.inbox.unsubscribe(CLOCK)
     k = h.clock.tick
@@ -433,6 +442,7 @@ def run_realtime(h: HeadProcess, stop: StopFlag) -> None:
             robot_heard = True
             fresh = {i: h.last_feedback[i][0] for i in h.track(now)}
             torques, angles = joint_inputs(spec, fresh)
+            assert h.state is not None, "an active head has a state: the initial one or the one it took over"
             h.state = step(spec, h.state, torques, angles, h.state.t, spec.dt)
         h.broadcast(0, now)
         h.status(now, h.args.feedback_timeout)

@@ -99,17 +99,19 @@ def shape_jacobian(state: ShapeState, s: np.ndarray, with_omega_s: bool = True) 
         d_centre *= (terms.s[:, None] - centres[None, :]) / psi**2
         d_phase = -a_cos + sin_phi * d_centre.sum(axis=1) / state.omega_s[0]
         return ShapeJacobian(d_amplitude, np.zeros_like(d_amplitude), d_phase, np.ones(n))
+    rising, local_phases = terms.rising, terms.local_phases
+    assert rising is not None and local_phases is not None, "the sigmoid windows' terms"
     own_slope = terms.windows * (terms.s[:, None] - state.edges[None, :-1])  # a_l (s - e_l)
     if not state.travelling:
         # Edges fixed; Φ_j accumulates ωs,l over the windows ahead of j.
-        behind = terms.rising - terms.rising[:, -1:]  # Σ_{j >= k} a_j, for k = 0..W
+        behind = rising - rising[:, -1:]  # Σ_{j >= k} a_j, for k = 0..W
         lengths = np.diff(state.edges)
         d_law = own_slope + lengths[None, :] * behind[:, 1:]
         d_law[:, 0] += state.edges[0] * behind[:, 0]
         return ShapeJacobian(d_amplitude, a_cos[:, None] * d_law, -a_cos * behind[:, 0], np.ones(n))
     m = state.steepness
-    slope = m * terms.rising * (1.0 - terms.rising)  # ∂σ/∂s at each edge
-    laws = np.concatenate((np.zeros((n, 1)), terms.local_phases, np.zeros((n, 1))), axis=1)
+    slope = m * rising * (1.0 - rising)  # ∂σ/∂s at each edge
+    laws = np.concatenate((np.zeros((n, 1)), local_phases, np.zeros((n, 1))), axis=1)
     starts = np.concatenate((terms.windows * state.omega_s[None, :], np.zeros((n, 1))), axis=1)
     edge_phase = slope * (laws[:, :-1] - laws[:, 1:]) - starts  # ∂φ/∂e_j
     edge_amplitude = slope * _neighbour_difference(state.amplitude)  # ∂A/∂e_j

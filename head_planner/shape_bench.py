@@ -13,6 +13,7 @@ import json
 import math
 import sys
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -71,7 +72,7 @@ def run_shape_bench(name: str, duration: float, rate: float, pushes: list[Push],
             if push.start <= t < push.end:
                 torque[push.joint] += push.torque
         angles = ctrl.step(angles, torque, t, dt)
-    record = dict(ctrl.trace())
+    record: dict[str, Any] = dict(ctrl.trace())
     record["torque"] = None  # pushes are given, not per-step
     record.update(controller=name, rate_hz=rate, joint_s=joint_s.tolist(), omega_t=ctrl.omega_t,
                   initial_phase=initial_phase, nominal_omega_s=ctrl.params.wave.omega_s,

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +82,8 @@ def initial_shape_state(params: ShapeParams, joint_s: np.ndarray, t: float = 0.0
 def from_plain(plain: PlainShapeState) -> ShapeState:
     """The head's (array) form of a plain state."""
     values = {f.name: getattr(plain, f.name) for f in fields(ShapeState)}
-    return ShapeState(**{name: np.array(v) if isinstance(v, tuple) else v for name, v in values.items()})
+    arrays: dict[str, Any] = {name: np.array(v) if isinstance(v, tuple) else v for name, v in values.items()}
+    return ShapeState(**arrays)
 
 
 def advance_state(state: ShapeState, params: ShapeParams, t: float) -> ShapeState:

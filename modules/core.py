@@ -122,10 +122,12 @@ def initial_neighbor_messages(spec: ModuleSpec, t0: float) -> dict[int, Neighbor
 
 
 def _initial_oscillators(spec: ModuleSpec, t0: float) -> list[Oscillator]:
+    assert isinstance(spec.params, CPGParams), "a CPG module's"
     return initial_oscillators(spec.params, active_arc_length_list(spec.n_modules), t0 - spec.dt)
 
 
 def eps0(spec: ModuleSpec) -> float:
+    assert isinstance(spec.params, CPGParams), "a CPG module's"
     return nominal_offset(spec.params, uniform_spacing(active_arc_length_list(spec.n_modules)))
 
 
@@ -135,16 +137,19 @@ def update(spec: ModuleSpec, state: State, inputs: Inputs) -> tuple[State, Outpu
     status = module_status(inputs.shape_age, inputs.encoder_age, spec.deadlines, needs_shape=spec.is_active)
     hold = hold_angle(status, state.status, state.hold, inputs.output, state.last_command)
     neighbor = None
+    setpoint: float
     if status in HOLDING:
+        assert hold is not None, "hold_angle latches an angle for every holding status"
         mode = command_mode(status, spec.stop_mode)
         # limp: no torque, the motor follows the joint (its angle is the command, clamped below)
         setpoint = inputs.output if mode == "limp" and status != "stale_encoders" else hold
-    elif not spec.is_active:
+    elif spec.params is None:
         setpoint, mode = 0.0, "position"  # pitch joints stay straight in planar gaits
-    elif spec.is_cpg:
+    elif isinstance(spec.params, CPGParams):
         state, setpoint, neighbor = _cpg(spec, state, inputs, torque)
         mode = "position"
     else:
+        assert inputs.shape is not None, "an active module without a shape state is starting (HOLDING)"
         state = _with_core_shape(state, inputs.shape)
         setpoint, mode = joint_setpoint(state.core_shape, spec.params, spec.s, inputs.shape_t), "position"
     command = clamp_to_joint_range(setpoint, spec.sea.joint_limit)
@@ -159,14 +164,16 @@ def _with_core_shape(state: State, msg: messages.ShapeState) -> State:
     return quick_replace(state, {"core_shape": plain_state(msg), "shape_key": key})
 
 
-def _cpg(spec: ModuleSpec, state: State, inputs: Inputs, torque: float):
+def _cpg(spec: ModuleSpec, state: State, inputs: Inputs, torque: float) -> tuple[State, float, NeighborPhase]:
+    params, position = spec.params, spec.active_position
+    assert isinstance(params, CPGParams) and position is not None, "an active CPG module's"
     osc = state.oscillator
     if osc is None:
-        osc = _initial_oscillators(spec, inputs.t)[spec.active_position]
+        osc = _initial_oscillators(spec, inputs.t)[position]
     e0 = eps0(spec)
     msg = inputs.shape
     central = central_feedback(msg) if msg is not None and msg.basis == "cpg" else CentralFeedback(e0, 0.0, 0.0)
-    osc, setpoint, neighbor = cpg_joint_update(osc, spec.params, e0, central, torque, inputs.output,
+    osc, setpoint, neighbor = cpg_joint_update(osc, params, e0, central, torque, inputs.output,
                                                inputs.previous, inputs.following, spec.dt)
     return replace(state, oscillator=osc), setpoint, neighbor
 

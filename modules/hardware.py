@@ -30,7 +30,7 @@ class Reading:
     t: float
     tick: int
     received: float  # local monotonic time of arrival
-    fresh_at: float | None = None  # when it would have arrived on time (DelayBaseline); its age is now - fresh_at
+    fresh_at: float  # when it would have arrived on time (DelayBaseline); its age is now - fresh_at
 
 
 class Hardware(Protocol):

@@ -20,7 +20,7 @@ STOPPED = frozenset({SAFE_STOP, STALE_ENCODERS})
 
 
 #: a broadcast this many control periods old is late (the `snake module` default of shape_late):
-#: at a fixed 7.5 ms a 100 Hz module called every broadcast late before the next one was due
+#: a fixed 7.5 ms would call every broadcast to a 100 Hz module late before the next one is due
 LATE_PERIODS = 1.5
 
 
@@ -112,7 +112,7 @@ class ReopenWatch:
     sender that is really gone costs a reopen now and then, not a churn. An input silent for
     more than ``after`` / 2 (the 1 s link lease, at the defaults) is back once it has come
     steadily for RETURN_FOR: a link whose lease runs out just after a cut ends delivers its
-    backlog at once and then closes (README, Faults), and that does not restart the silence.
+    backlog at once and then closes (docs/faults.md), and that does not restart the silence.
     """
 
     after: float
@@ -176,7 +176,7 @@ class ReopenWatch:
         """Did the session lose every link for a lease while every input was silent (cut off, as
         in a partition; a lossy link keeps some), and since when has it a link again? Until
         every input has come steadily for a lease: the links a heal brings back may deliver for
-        a moment and then close (README, Faults)."""
+        a moment and then close (docs/faults.md)."""
         if resumed or not heard or all(now - self.steady_since.get(name, now) >= self.lease for name in heard):
             self.cut_off, self.unlinked_since, self.linked_since = False, None, None
         elif all(age > STEADY_AGE for age in heard.values()):

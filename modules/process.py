@@ -18,7 +18,7 @@ writes the command and feedback. Two waiting policies around the same update:
   link delivers a backlog, never acts on the seconds-old samples it reads
   first: they count as stale (dead reckoning, safe stop) until fresh ones come.
 
-Faults (issue 6): the head's broadcast late -> dead reckoning for
+Faults (docs/faults.md): the head's broadcast late -> dead reckoning for
 ``--shape-grace`` s, then a safe stop that holds or goes limp (``--safe-stop``);
 encoders older than ``--encoder-timeout`` -> safe stop at once. Only the
 highest head epoch seen is obeyed. Realtime: an input once heard and silent
@@ -126,6 +126,7 @@ class ModuleProcess:
         self.delays = Baselines()  # per sender: how late each message came (realtime ages)
         self.ignored_heads: set = set()  # (sender, epoch) of lower epochs already logged
         self.first_feedback = True
+        self.missed_ticks = 0  # realtime: updates on the module's own clock, with no new input
         self._bind(session)
 
     def _bind(self, session) -> None:
@@ -232,6 +233,7 @@ class ModuleProcess:
         self.feedback_pub.put(encode(fb))
         nb = None
         if out.neighbor is not None:
+            assert self.neighbor_pub is not None, "only a CPG module has neighbour messages, and their publisher"
             self.seq["neighbor"] += 1
             nb = NeighborPhase(robot=self.robot, index=self.spec.index, stamp=now, seq=self.seq["neighbor"],
                                tick=tick, t=t, phase=out.neighbor.phase,
@@ -252,6 +254,7 @@ class ModuleProcess:
         self.seq["feedback"] += 1
         self.feedback_pub.put(encode(_with(fb, seq=self.seq["feedback"], stamp=now)))
         if nb is not None:
+            assert self.neighbor_pub is not None, "only a CPG module has neighbour messages, and their publisher"
             self.seq["neighbor"] += 1
             self.neighbor_pub.put(encode(_with(nb, seq=self.seq["neighbor"], stamp=now)))
 
@@ -286,7 +289,7 @@ def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
     give_up = math.inf  # when the tick waiting for inputs goes on without them
     while not stop:
         now = time.monotonic()
-        # before tick 0 there is nothing to re-send: wake for inputs only (it used to spin here)
+        # before tick 0 there is nothing to re-send: wake for inputs only, not in a busy loop
         wake = give_up if done is None else min(last_sent + args.resend, give_up)
         d = p.inbox.get(min(0.1, max(0.0, wake - now)))
         now = time.monotonic()
@@ -335,7 +338,8 @@ def _lockstep_neighbors(p: ModuleProcess, k: int, initial: dict | None):
     spec = p.spec
     if not spec.is_cpg:
         return None, None, True
-    found, complete = [], True
+    found: list[CoreNeighbor | None] = []
+    complete = True
     for m in (spec.previous, spec.following):
         if m is None:
             found.append(None)
@@ -428,7 +432,7 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
         used_shape, used_tick, last_act = shape_id, reading.tick, now
         if feedback:
             last_feedback = now
-        if reopen_after:  # an input silent for long: a link Zenoh may never restore (README, Faults)
+        if reopen_after:  # an input silent for long: a link Zenoh may never restore (docs/faults.md)
             ages = {"encoders": inputs.encoder_age, **({"shape": shape_age} if spec.is_active else {})}
             why = watch.check(ages, now, resumed, p.linked)
             resumed = False

@@ -1,4 +1,4 @@
-"""The PyBullet world that stands in for the SEA snake (issue 3).
+"""The PyBullet world that stands in for the SEA snake.
 
 Importing the package imports nothing heavy: `sim_world.sea`, `sim_world.pegs`,
 `sim_world.metrics` and `sim_world.params` are numpy-only, so module processes may

@@ -19,15 +19,17 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Iterator, NamedTuple, TextIO
+from typing import Any, Callable, Iterator, NamedTuple, TextIO
 
 import numpy as np
+
+from sim_world.boards import BOARD_NAMES, DEFAULT_BOARD, board as named_board
+from sim_world.trial import TrialConfig
 
 FIG6_CONTROLLERS = ("cpg-central", "cpg-decentral", "serpenoid", "amp", "amp-wave", "amp-wave-phase",
                     "central", "decentral")
 CPG_CONTROLLERS = ("cpg-central", "cpg-decentral")
 EVALUATION_SEED = 10_000
-DEFAULT_BOARD = "paper"
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 0
 LEVEL = 0.95
@@ -36,28 +38,8 @@ LEVEL = 0.95
 # --------------------------------------------------------------------------- boards
 
 def board_names() -> tuple[str, ...]:
-    """The named boards of sim_world.boards ("paper" alone while that module is absent)."""
-    try:
-        from sim_world.boards import BOARD_NAMES
-    except ImportError:
-        return (DEFAULT_BOARD,)
-    return tuple(BOARD_NAMES)
-
-
-def board_params(name: str):
-    """(PegParams, WorldParams) of a named board; the defaults are the "paper" board."""
-    try:
-        from sim_world.boards import board
-    except ImportError:
-        if name != DEFAULT_BOARD:
-            raise ValueError(f"board {name!r} needs sim_world.boards, which is not installed here") from None
-        from sim_world.params import WorldParams
-        from sim_world.pegs import PegParams
-        return PegParams(), WorldParams()
-    made = board(name)
-    if isinstance(made, tuple):
-        return made
-    return made.pegs, made.world
+    """The named boards of sim_world.boards (the choices of `--board`)."""
+    return BOARD_NAMES
 
 
 # --------------------------------------------------------------------------- workers
@@ -74,16 +56,11 @@ class Job(NamedTuple):
 
 
 def board_config(controller: str, seed: int, duration: float, board: str = DEFAULT_BOARD,
-                 pegs: dict | None = None, overrides: dict | None = None, **fields):
+                 pegs: dict | None = None, overrides: dict | None = None, **fields: Any) -> TrialConfig:
     """The TrialConfig of a trial on a named board; `pegs` replaces fields of the board's PegParams."""
-    from sim_world.trial import TrialConfig
-
-    peg_params, world = board_params(board)
-    if pegs:
-        peg_params = dataclasses.replace(peg_params, **pegs)
-    if "board" in {f.name for f in dataclasses.fields(TrialConfig)}:
-        fields["board"] = board
-    return TrialConfig(controller=controller, seed=seed, duration=duration, pegs=peg_params, world=world,
+    chosen = named_board(board)
+    peg_params = dataclasses.replace(chosen.pegs, **pegs) if pegs else chosen.pegs
+    return TrialConfig(controller=controller, seed=seed, duration=duration, pegs=peg_params, world=chosen.world,
                        overrides=overrides, **fields)
 
 
@@ -155,13 +132,13 @@ def run_jobs(jobs: list[Job], n_workers: int, pool=None, show_progress: bool = T
         with worker_pool(n_workers) as made:
             return run_jobs(jobs, n_workers, made, show_progress)
     bar = Progress(len(jobs)) if show_progress else None
-    results: list[dict | None] = [None] * len(jobs)
+    results: dict[int, dict] = {}  # job index -> its trial
     if pool is None:
         for i, job in enumerate(jobs):
             results[i] = _run_one(job)
             if bar:
                 bar.update(i + 1, f"{job.controller} {job.seed}")
-        return results
+        return [results[i] for i in range(len(jobs))]
     pending = {pool.apply_async(_run_one, (job,)): i for i, job in enumerate(jobs)}
     done = 0
     while pending:
@@ -172,7 +149,7 @@ def run_jobs(jobs: list[Job], n_workers: int, pool=None, show_progress: bool = T
             if bar:
                 bar.update(done, f"{jobs[i].controller} {jobs[i].seed}")
         time.sleep(0.05)
-    return results
+    return [results[i] for i in range(len(jobs))]
 
 
 # --------------------------------------------------------------------------- statistics
@@ -335,7 +312,7 @@ def better_cpg(rows: list[dict]) -> str | None:
 
 
 def targets(results: list[dict], seed: int = BOOTSTRAP_SEED) -> list[dict]:
-    """The comparisons of the issue, each with its checks and whether all hold at 95 %.
+    """The comparisons of docs/results.md, each with its checks and whether all hold at 95 %.
 
     A rate target holds when its Wilson interval lies at or above the threshold; a ratio
     target when the upper end of the paired bootstrap interval lies below it. A target
@@ -344,10 +321,10 @@ def targets(results: list[dict], seed: int = BOOTSTRAP_SEED) -> list[dict]:
     ran = {r["controller"] for r in results}
     rows = [{"controller": c, "mean_cycles_per_meter": float(np.mean(
         [r["cycles_per_meter"] for r in results if r["controller"] == c]))} for c in sorted(ran)]
-    cpg = better_cpg(rows)
+    cpg = better_cpg(rows) or ""  # "" when no CPG ran: never in `ran`, so its targets are missing
     cpg_name = cpg or "no CPG ran"
     awp, serp = "amp-wave-phase", "serpenoid"
-    specs = [
+    specs: list[tuple[str, str, list[str], Callable[[], list[dict]]]] = [
         ("a", "serpenoid fails to escape in >= 30 % of trials", [serp],
          lambda: [_rate_check(results, serp, 0.30, failures=True)]),
         ("b", "amp-wave-phase escapes in >= 90 % of trials", [awp],
@@ -508,7 +485,7 @@ def fig6_main(argv: list[str] | None = None) -> int:
     plot_fig6_bars(rows, floor, args.out / "fig6.png", args.board)
     plot_trajectories(results, controllers, args.out / "trajectories.png")
     best = best_compliant(rows)
-    plot_best_controller(best, seeds[0], args.duration, args.out, args.board)
+    plot_best_controller(board_config(best, seeds[0], args.duration, args.board, record_controller=True), args.out)
     print(f"{command}\n\n{table}")
     print(f"wall time {wall:.0f} s; outputs in {args.out}/ (table.md, table.json, fig6.png, "
           f"trajectories.png, best_*.png; best compliant controller: {best})")
@@ -553,6 +530,7 @@ def spacing_main(argv: list[str] | None = None) -> int:
             jobs += [Job(c, s, args.duration, args.board, pegs) for c in controllers for s in seeds]
     results = run_jobs(jobs, args.jobs)
     for job, result in zip(jobs, results):
+        assert job.pegs is not None  # every job of the sweep names its pegs
         result["kind"] = job.pegs["kind"]
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "spacing.json").write_text(json.dumps(

@@ -1,9 +1,14 @@
 """Figures of `snake bench fig6` and `snake bench spacing` (matplotlib, imported lazily)."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from sim_world.trial import TrialConfig
 
 
 def _pyplot():
@@ -54,14 +59,14 @@ def plot_trajectories(results: list[dict], controllers: list[str], path: Path) -
     plt.close(fig)
 
 
-def plot_best_controller(name: str, seed: int, duration: float, out: Path, board: str = "paper") -> None:
-    """Re-run the best controller on one seed of a board with its trace: shape parameters, windows over s, t."""
+def plot_best_controller(config: TrialConfig, out: Path) -> None:
+    """Re-run the best controller's trial with its trace: top view, shape parameters, windows over s, t."""
     from head_planner.shape_plot import plot_shape_record
-    from sim_world.bench_fig6 import board_config
     from sim_world.plot import plot_trial
     from sim_world.trial import run_trial
 
-    result = run_trial(board_config(name, seed, duration, board, record_controller=True))
+    name, seed = config.controller, config.seed
+    result = run_trial(replace(config, record_controller=True))
     plot_trial(result, out / f"best_{name}_top.png")
     trace = result.controller_trace
     if not trace or not trace.get("t"):

@@ -8,7 +8,7 @@
   from the centre.
 * "slick": a saturated dart-thrown packing (minimum 0.15 m, mean 0.19 m) of
   near-frictionless pegs (mu_peg 0.02) in a 1.5 m field, where the open-loop wave
-  glides: the board of the peg-spacing sweep and of the earlier comparisons.
+  glides.
 * "regular": equally spaced pegs, a hexagonal lattice of 0.25 m (the paper's equally
   spaced case), with the paper board's friction and size.
 """

@@ -7,10 +7,14 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from deploy.args import json_object, positive
 from sim_world.boards import BOARD_NAMES, DEFAULT_BOARD
 from sim_world.pegs import PEG_KINDS
+
+if TYPE_CHECKING:
+    from sim_world.trial import TrialResult
 
 
 def _trial_parser(prog: str) -> argparse.ArgumentParser:
@@ -46,15 +50,15 @@ def _summary(result) -> str:
             f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.1f}x real time)")
 
 
-def _run(prog: str, args) -> tuple[int, object]:
+def _run(prog: str, args) -> TrialResult | None:
+    """The trial of these flags, or None once the error is printed (exit status 2)."""
     from sim_world.trial import run_trial
 
     try:
-        result = run_trial(_config(args))
+        return run_trial(_config(args))
     except ValueError as err:  # unknown controller, bad overrides, impossible pegs
         print(f"{prog}: error: {err}", file=sys.stderr)
-        return 2, None
-    return 0, result
+        return None
 
 
 def _write_outputs(result, json_path: Path | None, plot_path: Path | None) -> None:
@@ -75,9 +79,9 @@ def trial_main(argv: list[str]) -> int:
         from deploy.launch import trial_through_launch
 
         return trial_through_launch(args)
-    code, result = _run("snake trial", args)
-    if code:
-        return code
+    result = _run("snake trial", args)
+    if result is None:
+        return 2
     _write_outputs(result, args.json, args.plot)
     print(_summary(result))
     return 0
@@ -91,9 +95,9 @@ def demo_main(argv: list[str]) -> int:
     parser.add_argument("--out", type=Path, default=Path("out"))
     args = parser.parse_args(argv)
     trial_args = _trial_parser("snake demo").parse_args(["--controller", args.controller, "--seed", str(args.seed)])
-    code, result = _run("snake demo", trial_args)
-    if code:
-        return code
+    result = _run("snake demo", trial_args)
+    if result is None:
+        return 2
     plot = args.out / f"demo_{args.controller}_{args.seed}.png"
     _write_outputs(result, args.out / f"demo_{args.controller}_{args.seed}.json", plot)
     print(f"cycles per metre: {result.cycles_per_meter:.3f}")

@@ -25,7 +25,7 @@ class RobotParams:
     max_speed: float = 2.2  # rad/s, motor output speed at no load
     #: Not published for the real robot. 20 N*m/rad puts peak torque at 0.35 rad of
     #: deflection (a rubber element), resolves 8 mN*m per 14-bit encoder count, and is
-    #: integrated explicitly at physics_dt = 1.25 ms with a 2x margin (README).
+    #: integrated explicitly at physics_dt = 1.25 ms with a 2x margin (docs/design.md).
     k_spring: float = 20.0  # N*m/rad
     #: Viscous loss of the rubber element, on the spring's rate: torque = k (motor - output)
     #: + c (motor_rate - output_rate), integrated explicitly. The chain's fastest mode (tail,
@@ -45,7 +45,7 @@ class WorldParams:
     #: "model": our planar regularized Coulomb friction (fast); "pybullet": gravity, a
     #: ground plane and PyBullet's own contact friction (the reference, ~3x slower)
     ground: str = "model"
-    physics_dt: float = 1.0 / 800.0  # s, 4 steps per 200 Hz control tick; README: stability
+    physics_dt: float = 1.0 / 800.0  # s, 4 steps per 200 Hz control tick; stability: docs/design.md
     mu_ground: float = 0.25  # isotropic Coulomb, sleeve on the board
     gravity: float = 9.81  # m/s^2, only sets the normal load of the friction model
     #: Regularization of Coulomb friction: F = -mu N v / sqrt(|v|^2 + eps^2).

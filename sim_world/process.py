@@ -1,6 +1,6 @@
 """`snake world ...`: PyBullet stands in for the robot; encoders out, motor commands in.
 
-The trial loop is sim_world.loop.run_loop, the one `snake trial` runs; only the
+The trial loop is sim_world.trial.run_loop, the one `snake trial` runs; only the
 command source differs:
 
 - lockstep: publish tick k's EncoderReading (and ClockTick), wait for tick
@@ -63,7 +63,8 @@ class WorldLink:
         self.enc_pub = declare_control_publisher(session, keys.world_encoders(robot))
         self.clock_pub = declare_control_publisher(session, keys.world_clock(robot))
         self.seq = 0
-        self.frame: tuple | None = None  # (tick, t, motor, output) of the last frame, for re-sending
+        #: (tick, t, motor, output) of the last frame, for re-sending
+        self.frame: tuple[int, float, tuple[float, ...], tuple[float, ...]] | None = None
         self.newest: dict[int, MotorCommand] = {}
         self.superseded = 0  # realtime: older samples of a key not decoded because a newer one was valid
         self.token = declare_alive(session, robot, "world", "world")
@@ -73,6 +74,7 @@ class WorldLink:
         self.resend(now)
 
     def resend(self, now: float) -> None:
+        assert self.frame is not None, "re-sends follow a publish"
         tick, t, motor, output = self.frame
         self.seq += 1
         self.enc_pub.put(encode(EncoderReading(robot=self.robot, stamp=now, seq=self.seq, tick=tick, t=t,
@@ -318,8 +320,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from head_planner.controller import controller_params
-    from sim_world.loop import run_loop
-    from sim_world.trial import initial_conditions
+    from sim_world.trial import initial_conditions, run_loop
 
     args = parser().parse_args(argv)
     try:
@@ -332,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     log = setup_logging("world", args.verbose)
     stop = StopFlag().install()
     init = initial_conditions(config)
+    source: LockstepSource | RealtimeSource
     with open_session(conf) as session:
         link = WorldLink(session, args.robot, config.robot.n_modules, config.control_dt)
         try:

@@ -64,6 +64,8 @@ def read_encoder(
     """An absolute encoder: Gaussian noise (std `noise`) then quantization to `resolution`."""
     value = np.asarray(angle, dtype=float)
     if noise > 0.0:
+        if rng is None:
+            raise ValueError("encoder noise needs a random generator")
         value = value + rng.normal(0.0, noise, size=value.shape)
     if resolution > 0.0:
         value = np.round(value / resolution) * resolution

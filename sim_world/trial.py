@@ -1,24 +1,41 @@
-"""One trial of the paper's experiment, in one process: world + named controller.
+"""One trial of the paper's experiment: its config, its start, the per-tick loop and the metrics.
 
-The controller is driven only through `ctrl.step(angles, torques, t, dt)` on the active
-(yaw) joints, the head/module composition the distributed system also runs. Per
-control tick: read encoders -> tau_ext per module -> ctrl.step -> motor commands
-(pitch modules hold 0) -> physics for one control period.
+In one process (`run_trial`) the named controller is driven only through
+`ctrl.step(angles, torques, t, dt)` on the active (yaw) joints, the head/module
+composition the distributed system also runs. Per control tick: read encoders ->
+tau_ext per module -> ctrl.step -> motor commands (pitch modules hold 0) -> physics
+for one control period.
+
+`run_trial` and `snake world` (distributed) run the same loop (`run_loop`), so a
+distributed lockstep run steps the very same physics: the only difference is the
+`CommandSource`, which turns tick k's encoder reading into the motor commands to
+apply (in-process: the controller's step and the SEA torque; in `snake world`:
+publish the encoders, wait for the modules' commands).
+
+Imports PyBullet only inside the functions that build a world.
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, asdict, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from head_planner.body import active_joint_arc_lengths, active_joint_indices
-from sim_world.boards import DEFAULT_BOARD, board as named_board
-from sim_world.metrics import MetricParams
+from modules.sea import sea_external_torque
+from sim_world.boards import DEFAULT_BOARD, board as named_board, board_name
+from sim_world.metrics import (MetricParams, arc_length, cycles_per_meter, jam_runs, load_summary, nominal_cycles,
+                               smooth_path)
 from sim_world.geometry import Pose, body_core, place_body
 from sim_world.params import RobotParams, WorldParams
-from sim_world.pegs import PegParams, peg_field, settle_pegs
+from sim_world.pegs import PegParams, outer_radius, outside, peg_field, settle_pegs
+
+if TYPE_CHECKING:
+    from sim_world.world import EncoderReading, SnakeWorld
+
+#: (tick, encoder reading) -> motor commands of every module (rad), or None to stop the run here
+CommandSource = Callable[[int, "EncoderReading"], "np.ndarray | None"]
 
 
 @dataclass(frozen=True)
@@ -158,12 +175,96 @@ def start_pegs(config: TrialConfig, init: InitialConditions) -> tuple[Pose, np.n
     return pose, settle_pegs(pegs, body_core(axis, radius), radius, config.pegs.radius)
 
 
-def build_world(config: TrialConfig, init: InitialConditions, timers: dict | None = None):
+def build_world(config: TrialConfig, init: InitialConditions, timers: dict | None = None) -> SnakeWorld:
     """The world of a trial: the relaxed body at the initial conditions among the settled pegs."""
     from sim_world.world import SnakeWorld  # PyBullet only here
 
     pose, pegs = start_pegs(config, init)
     return SnakeWorld(config.robot, config.world, pose, pegs, config.pegs.radius, seed=config.seed, timers=timers)
+
+
+def in_process_source(step_controller: Callable[..., Any], robot: RobotParams, dt: float) -> CommandSource:
+    """The in-process controller as a command source: pitch modules hold 0 (straight)."""
+    active = active_joint_indices(robot.n_modules)
+    command = np.zeros(robot.n_modules)
+
+    def source(tick: int, enc: EncoderReading) -> np.ndarray:
+        tau_ext = sea_external_torque(enc.motor, enc.output, robot.k_spring)
+        command[active] = np.asarray(step_controller(enc.output[active], tau_ext[active], enc.t, dt), dtype=float)
+        return command
+
+    return source
+
+
+def run_loop(config: TrialConfig, init: InitialConditions, source: CommandSource, omega_t: float,
+             timers: dict | None = None, wall0: float | None = None, trace: dict | None = None,
+             on_tick: Callable[[SnakeWorld, int, np.ndarray], None] | None = None) -> TrialResult:
+    """Step the trial's world to its time limit, an escape, or a None command; return its TrialResult.
+
+    An escape: every marker of the front half beyond the outermost peg. The loads are
+    |tau_ext| of the active joints from each tick's encoder reading. `on_tick(world,
+    tick, markers)` runs after each physics step (progress lines).
+    """
+    wall0 = time.perf_counter() if wall0 is None else wall0
+    robot, dt = config.robot, config.control_dt
+    front = np.arange(robot.n_modules // 2)
+    active = active_joint_indices(robot.n_modules)
+    n_ticks = int(round(config.duration / dt))
+    sample_every = max(1, int(round(1.0 / (config.trajectory_rate * dt))))
+    snapshot_every = max(1, int(round(config.snapshot_period / dt)))
+    means, snapshots, escaped, unstable = [], [], False, False
+    blowup_ticks = max(1, int(round(config.metrics.blowup_window / dt)))
+    blowup_step = config.metrics.blowup_speed * blowup_ticks * dt
+    deflection = np.zeros((n_ticks, len(active)))  # output - motor per tick, rad
+    ticks = 0
+    with build_world(config, init, timers) as world:
+        pegs_xy = world.pegs_xy
+        boundary = outer_radius(pegs_xy)
+        markers = world.marker_positions()
+        means.append(markers.mean(axis=0))
+        snapshots.append((0.0, markers))
+        for tick in range(n_ticks):
+            enc = world.read_encoders()
+            command = source(tick, enc)
+            if command is None:
+                break
+            np.subtract(enc.output[active], enc.motor[active], out=deflection[tick])
+            ticks = tick + 1
+            world.write_motor_commands(command)
+            world.step(dt)
+            markers = world.marker_positions()
+            means.append(markers.mean(axis=0))
+            if on_tick is not None:
+                on_tick(world, tick, markers)
+            if (tick + 1) % snapshot_every == 0:
+                snapshots.append((world.t, markers))
+            if len(means) > blowup_ticks and np.hypot(*(means[-1] - means[-1 - blowup_ticks])) > blowup_step:
+                unstable = True
+                break
+            if config.stop_on_escape and len(pegs_xy) and np.all(outside(markers[front], (0.0, 0.0), boundary)):
+                escaped = True
+                break
+        sim_time = world.t
+        snapshots.append((sim_time, markers))
+    path = np.array(means)
+    samples_per_cycle = int(round(2.0 * np.pi / omega_t / dt))
+    smoothed = smooth_path(path, samples_per_cycle)
+    distance = arc_length(smoothed)
+    # an unstable run counts as stuck from the blow-up to its time limit
+    cycles = nominal_cycles(omega_t, config.duration if unstable else sim_time)
+    jams, jammed = jam_runs(smoothed, samples_per_cycle, config.metrics)
+    t = np.arange(len(path)) * dt
+    return TrialResult(
+        controller=config.controller, seed=config.seed,
+        cycles_per_meter=cycles_per_meter(cycles, distance), distance_m=distance, cycles=cycles,
+        sim_time_s=sim_time, wall_time_s=time.perf_counter() - wall0, escaped=escaped,
+        jams=jams, jammed_cycles=jammed, initial=init, pegs_kind=config.pegs.kind,
+        pegs_xy=pegs_xy, peg_radius=config.pegs.radius, field_radius=config.pegs.field_radius,
+        trajectory_t=t[::sample_every], trajectory_xy=path[::sample_every],
+        snapshots=snapshots, controller_trace=trace, unstable=unstable,
+        board=board_name(config.pegs, config.world), mu_peg=config.world.mu_peg, outer_radius=boundary,
+        loads=load_summary(robot.k_spring * np.abs(deflection[:ticks])),
+    )
 
 
 def make_named_controller(config: TrialConfig, init: InitialConditions):
@@ -177,7 +278,7 @@ def make_named_controller(config: TrialConfig, init: InitialConditions):
 
 def run_trial(config: TrialConfig, controller=None, timers: dict | None = None) -> TrialResult:
     """Run one trial to its time limit or until the front half has left the pegs'
-    outer boundary (loop.run_loop).
+    outer boundary (run_loop).
 
     `controller` defaults to `make_controller(config.controller, ...)`; any object with
     `omega_t` and `step(angles, torques, t, dt)` will do. `timers`, if given, collects
@@ -191,8 +292,6 @@ def run_trial(config: TrialConfig, controller=None, timers: dict | None = None) 
         from sim_world.world import timed
 
         step_controller = timed(ctrl.step, timers, "controller step")
-    from sim_world.loop import in_process_source, run_loop  # the loop `snake world` runs too
-
     source = in_process_source(step_controller, config.robot, config.control_dt)
     result = run_loop(config, init, source, ctrl.omega_t, timers=timers, wall0=wall0)
     if config.record_controller and hasattr(ctrl, "trace"):

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 import pybullet
@@ -71,6 +72,15 @@ def _load_robot(client: BulletClient, robot: RobotParams, **kwargs) -> int:
 
 class SnakeWorld:
     """The simulated robot and pegs. One instance per trial; use as a context manager."""
+
+    # the hot loop's PyBullet calls, bound (and timed, if asked) by _bind
+    _step: Callable[..., Any]
+    _push: Callable[..., Any]
+    _set_joints: Callable[..., Any]
+    _get_joints: Callable[..., Any]
+    _get_links: Callable[..., Any]
+    _get_base_vel: Callable[..., Any]
+    _get_base_pos: Callable[..., Any]
 
     def __init__(self, robot: RobotParams, world: WorldParams, pose: Pose, pegs_xy: np.ndarray,
                  peg_radius: float, seed: int = 0, timers: dict | None = None) -> None:
@@ -129,7 +139,7 @@ class SnakeWorld:
         self._limit = robot.joint_limit
         self._steps = 0
         self._next_refresh = 0.0
-        self._disturbance: dict[int, tuple[float, float, float]] = {}
+        self._disturbance: dict[int, tuple[float, ...]] = {}  # piece -> world force (N)
         self._bind(c._client, timers)
         self._read_state()
         self._motor = list(self._output)

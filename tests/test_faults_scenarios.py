@@ -2,9 +2,9 @@
 
 Each test runs one realtime lab run of a 6-module robot (deploy.faults) with
 several faults in sequence, then compares the injectors' record with what the
-processes reported. The issue's targets are asserted with a margin for a loaded
+processes reported. The targets (docs/faults.md) are asserted with a margin for a loaded
 2-core machine (the figures measured go to the test output, `-rA`); the full
-18-module, 10-seed runs are `snake faults` (README, "Faults").
+18-module, 10-seed runs are `snake faults` (docs/faults.md).
 """
 import json
 
@@ -33,11 +33,11 @@ def fault(row, kind):
 
 def test_a_module_cut_off_from_the_head_alone_rejoins_after_the_cut(tmp_path):
     # module 2 and the head drop each other's packets for 2 s, more than the 1 s lease, while both
-    # keep their links to everyone else: Zenoh alone never linked them again (README, Faults)
+    # keep their links to everyone else: Zenoh alone does not link them again (docs/faults.md)
     row = run(tmp_path, "cut", Fault("cut", 2.0, 2.0, target=2), duration=7.0)
     cut = fault(row, "cut")
     assert cut["detection_ms"] is not None and cut["detection_ms"] <= 250, cut
-    assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut  # session 9: 0.4-1.3 s
+    assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut  # typically 0.4-1.3 s
     assert not set(row["modules_safe_stopped"]) - {2}, row
 
 
@@ -54,7 +54,7 @@ def test_module_killed_frozen_partitioned_is_dropped_and_rejoins(tmp_path):
     assert kill["recovery_ms"] is not None and kill["recovery_ms"] <= 2500, kill
     assert freeze["recovery_ms"] is not None and freeze["recovery_ms"] <= 2500, freeze
     # after a partition longer than the lease Zenoh's links usually come back in 0.1-0.4 s; when they
-    # do not, the module reopens its session once one input has been silent for 2 s (README, Faults)
+    # do not, the module reopens its session once one input has been silent for 2 s (docs/faults.md)
     assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut
     # the resumed module acted on fresh data only: no position command from old encoders reached the world
     assert freeze["resumed_logged"]
@@ -83,7 +83,7 @@ def test_partitioned_head_is_replaced_and_never_obeyed_again(tmp_path):
     for i, epochs in cut["epochs_obeyed"].items():
         assert epochs == sorted(epochs) and len(set(epochs)) == len(epochs), (i, epochs)
     # healed, the old head steps down if it hears the new one (recovery_ms; None when the healed
-    # head's Zenoh links did not come back within the run, see the README's Faults notes)
+    # head's Zenoh links do not come back within the run: docs/faults.md, "Known gaps")
     print("old head stepped down after", cut["recovery_ms"], "ms; old epoch ignored by", cut["old_epoch_ignored_by"])
 
 
@@ -95,8 +95,8 @@ def test_head_alone_then_world_killed_modules_safe_stop_limp(tmp_path):
     head, world = fault(row, "head_kill"), fault(row, "world_kill")
     assert head["detection_ms"] is not None and head["detection_ms"] <= 250, head  # dead reckoning begins
     # dead reckoning for the 0.25 s grace after the last broadcast each module got, then the safe
-    # stop, limp as configured; counted from the kill it can be shorter: once in CI the loaded head
-    # had not broadcast for 110 ms when it was killed, and all had stopped 141.8 ms after the kill
+    # stop, limp as configured; counted from the kill it can be shorter: a loaded head may not have
+    # broadcast for 100 ms or more when it is killed
     assert head["all_safe_stopped_ms"] is not None and head["all_safe_stopped_ms"] <= 800, head
     assert all(a is not None and 250 <= a <= 600 for a in head["stop_shape_age_ms"]), head
     assert head["stop_modes"] == ["limp"], head
@@ -115,7 +115,7 @@ def test_flood_is_rejected_counted_and_the_gait_goes_on(tmp_path):
             "out_of_range"} <= reasons, row["rejected_by_reason"]
     assert row["max_abs_command"] <= 1.57  # the 3 rad commands of the flood were never applied
     # the gait went on: on a loaded 2-core machine a module may miss the head for a grace period
-    # (seen once in CI: module 0, with 12 head drops of a run at load), but never for long
+    # (the head's broadcasts dropped under load), but never for long
     assert all(s <= 0.5 for s in row["safe_stop_s"].values()), row["safe_stop_s"]
     print("seconds in safe stop during the flood run:", row["safe_stop_s"])
 
@@ -130,8 +130,8 @@ def test_udp_module_restart_and_head_takeover(tmp_path):
     row = run(tmp_path, "udp", Fault("kill_restart", 2.0, 1.0, target=2), Fault("head_kill", 5.0), standby=True,
               transport="udp", duration=8.0)
     kill, head = fault(row, "kill_restart"), fault(row, "head_kill")
-    # over UDP a dead peer's socket usually tells nobody, so detection is by data age (50 ms); once
-    # in session 2 the token went first (13.5 ms: the killed socket's port became unreachable)
+    # over UDP a dead peer's socket usually tells nobody, so detection is by data age (50 ms); the
+    # token can go first (within ~15 ms) when the killed socket's port becomes unreachable
     assert kill["drop_reason"] in ("age", "token"), kill
     assert kill["detection_ms"] is not None and kill["detection_ms"] <= 400, kill
     assert kill["recovery_ms"] is not None and kill["recovery_ms"] <= 2500, kill

@@ -86,7 +86,7 @@ def test_no_reopen_on_a_lossy_link_after_a_freeze_or_with_every_input_silent():
 
 def test_a_module_cut_off_and_linked_again_with_nothing_coming_reopens():
     # partitioned at 10 s: its links go at 11 s (the lease), come back at 12.5 s, and still
-    # nothing comes (the peers kept its stale transport; README, Faults)
+    # nothing comes (the peers kept its stale transport; docs/faults.md)
     link = {"up": True}
     w = ReopenWatch(2.0)
     check = lambda t: w.check({"encoders": t - 10.0, "shape": t - 10.0}, t, linked=lambda: link["up"])  # noqa: E731

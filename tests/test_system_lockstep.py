@@ -1,4 +1,4 @@
-"""Lockstep through real processes equals the in-process trial, bit for bit (issue 5).
+"""Lockstep through real processes equals the in-process trial, bit for bit.
 
 18 module processes, a head and a world over Zenoh on loopback: the same
 cycles per metre (to 1e-9) and the same trajectory as `run_trial` for two

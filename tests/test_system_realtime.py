@@ -1,12 +1,10 @@
 """Realtime: every process on its own wall clock; the best controller's distributed gait escapes the pegs.
 
-At 200 Hz the 20 processes saturate this 2-core machine (README, "Benchmarks of the
-distributed loop"), so the run is at 100 Hz. A realtime run is not deterministic: in
-session 2, 7 of 10 runs of seeds 3 and 6 escaped (1.7-4.0 cycles/m in 5-14 s of sim time),
-two jammed (31-45 cycles/m at 30 s) and one, before the world kept wall time, ended as
-unstable. So the gait gets up to three runs (seeds 6, 3, then 6 again: a realtime run of one
-seed is not a replay of the last), and one must escape. Two runs were not enough once in CI
-(session 4: seed 6 unstable at 1.85 s, seed 3 jammed with the world 688 ticks behind).
+At 200 Hz the 20 processes saturate this 2-core machine (docs/benchmarks.md, "Where the
+time goes"), so the run is at 100 Hz. A realtime run is not deterministic: most runs of
+seeds 3 and 6 escape, and a run on a loaded machine can jam or blow up. So the gait gets
+up to three runs (seeds 6, 3, then 6 again: a realtime run of one seed is not a replay of
+the last), and one must escape.
 """
 from systemrun import launch
 
@@ -32,8 +30,8 @@ def test_realtime_run_of_the_best_controller_escapes(tmp_path):
     assert result["escaped"] and not result["unstable"], result["sim_time_s"]
     assert result["cycles_per_meter"] < 4 * 1.531  # within 4x the slip-free floor
     # the escaping run was a whole robot: every module fresh at once, the loops at rate, the gait on.
-    # (Judged on that run only: in session 9's CI a try that blew up 0.71 s into a loaded start had
-    # seen 12 modules fresh, and the check ended the test before its third try.)
+    # (Judged on that run only: a try that blows up early in a loaded start may not have seen every
+    # module fresh, and checking it would end the test before its next try.)
     rec = result["launch"]
     assert rec["modules_fresh_max"] == 18
     assert rec["loop_rate_hz_median"] > 20.0, rec

@@ -4,9 +4,8 @@ import pytest
 
 from head_planner.controller import CONTROLLER_NAMES
 
-from sim_world.loop import in_process_source, run_loop
 from sim_world.pegs import PegParams
-from sim_world.trial import TrialConfig, initial_conditions, make_named_controller
+from sim_world.trial import TrialConfig, in_process_source, initial_conditions, make_named_controller, run_loop
 
 
 def run(kick_newtons: float):
