@@ -15,18 +15,18 @@ DIST_NAME = "snake-shape-control"
 #: subcommand -> ("package.module:function", one-line description); `bench` has its own second level.
 COMMANDS: dict[str, tuple[str, str]] = {
     "shape": ("head_planner.shape_bench:main", "the controller alone against scripted pushes, no physics"),
-    "trial": ("sim_world.cli:trial_main", "one in-process simulated trial (world and controller)"),
+    "trial": ("deploy.launch:trial_main", "one simulated trial, in process or distributed (--mode)"),
     "demo": ("deploy.demo:demo_main", "the distributed system in one command: a lockstep trial, 20 processes"),
     "module": ("modules.process:main", "one SEA module's process (read encoders, update, command the motor)"),
     "head": ("head_planner.process:main", "the head process: feedback in, shape state out"),
     "world": ("sim_world.process:main", "the PyBullet world standing in for the robot"),
     "launch": ("deploy.launch:launch_main", "serve the hub, start and supervise a run's processes"),
-    "record": ("deploy.record:main", "record a robot's key space into an MCAP file"),
-    "replay": ("deploy.replay:main", "republish a recording on a robot's key space"),
-    "status": ("deploy.status:main", "a live table of a running robot"),
-    "plot": ("deploy.plots:main", "the figures of a recorded run or a result file"),
+    "record": ("deploy.recording.record:main", "record a robot's key space into an MCAP file"),
+    "replay": ("deploy.recording.replay:main", "republish a recording on a robot's key space"),
+    "status": ("deploy.recording.status:main", "a live table of a running robot"),
+    "plot": ("deploy.recording.plots:main", "the figures of a recorded run or a result file"),
     "deploy": ("deploy.cli:main", "put the robot on its computers (certs, render, push, router, ...)"),
-    "faults": ("deploy.faults:main", "inject faults into a realtime run, measure what the system did"),
+    "faults": ("deploy.faultlab.faults:main", "inject faults into a realtime run, measure what the system did"),
 }
 BENCH_DESCRIPTION = "benchmarks (snake bench --help lists them)"
 BENCHES: dict[str, tuple[str, str]] = {
@@ -35,8 +35,8 @@ BENCHES: dict[str, tuple[str, str]] = {
     "fig6": ("sim_world.bench_fig6:fig6_main", "the paper's peg-array comparison (Fig. 6)"),
     "spacing": ("sim_world.bench_fig6:spacing_main", "cycles per metre against peg spacing, per lattice and controller"),
     "tune": ("sim_world.tune:main", "random search of a controller's gains on the tuning seeds"),
-    "loop": ("deploy.bench_loop:loop_main", "the distributed loop's latency, misses, CPU and memory"),
-    "scale": ("deploy.bench_loop:scale_main", "more module processes: the loop's rates and lockstep throughput"),
+    "loop": ("deploy.loopbench.bench:loop_main", "the distributed loop's latency, misses, CPU and memory"),
+    "scale": ("deploy.loopbench.bench:scale_main", "more module processes: the loop's rates and lockstep throughput"),
 }
 
 

@@ -1,1 +1,5 @@
-"""deploy package."""
+"""Deployment and launching: `snake deploy`, `snake launch` and its process graph, `snake demo`.
+
+Its subpackages: recording (record, replay, status, plots), faultlab (`snake faults`)
+and loopbench (`snake bench loop|scale`). Only the `snake` entry point imports deploy.
+"""

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 
-from deploy.args import DEFAULT_INPUT_TIMEOUT, DEFAULT_RESEND, run_argv
+from transport.args import DEFAULT_INPUT_TIMEOUT, DEFAULT_RESEND, run_argv
 
 RESTART_POLICIES = ("never", "on-failure")
 #: measured on the 2-core machine: one worker thread per Zenoh runtime serves 20 processes best

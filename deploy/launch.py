@@ -23,8 +23,8 @@ from typing import Any
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from deploy.args import DEFAULT_CONTROLLER, TIME_MODES, json_object, positive
 from deploy.graph import Graph, Node, RunOptions, build_graph, to_json
+from transport.args import DEFAULT_CONTROLLER, TIME_MODES, json_object, positive
 
 STOP_GRACE = 5.0  # s between SIGTERM and SIGKILL
 STATUS_PERIOD = 0.5  # s
@@ -242,7 +242,7 @@ def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None
 
     Serves the hub at ``hub`` (a free loopback port if None), or with ``join``
     connects to a hub someone else serves (two robots on one hub). ``record``: a
-    `snake record` node (deploy/record.py) is started first and waited for, so the file
+    `snake record` node (deploy/recording/record.py) is started first and waited for, so the file
     holds the run from its first tick.
     """
     from transport.config import SessionSettings, build_config, free_tcp_endpoint
@@ -270,7 +270,7 @@ def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None
         view = StatusView(session, options.robot, options.modules)
         try:
             if record is not None:
-                from deploy.record import recorder_node, wait_ready
+                from deploy.recording.record import recorder_node, wait_ready
 
                 sup.start(recorder_node(options, record))
                 if not wait_ready(session, options.robot, stop):
@@ -421,6 +421,19 @@ def launch_main(argv: list[str]) -> int:
               f"logs {out.log_dir}")
     return out.code
 
+
+
+def trial_main(argv: list[str]) -> int:
+    """`snake trial [--mode inprocess|lockstep|realtime] ...`: one trial, in this process or distributed."""
+    from sim_world.cli import run_inprocess, trial_parser
+
+    parser = trial_parser("snake trial")
+    parser.add_argument("--mode", choices=("inprocess", *TIME_MODES), default="inprocess",
+                        help="inprocess (default), or distributed through `snake launch`")
+    args = parser.parse_args(argv)
+    if args.mode == "inprocess":
+        return run_inprocess(args)
+    return trial_through_launch(args)
 
 
 def trial_through_launch(args) -> int:

@@ -1,1 +1,4 @@
-"""head_planner package."""
+"""The head: the shape-based controller's head step, the CPG baselines' central step, the head process.
+
+head_planner.core is the plain-float controller core that the head and every module share.
+"""

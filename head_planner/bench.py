@@ -14,12 +14,12 @@ import numpy as np
 
 from head_planner.body import active_joint_arc_lengths
 from head_planner.controller import CONTROLLER_NAMES, controller_params
-from head_planner.cpg import CentralFeedback, NeighborPhase, initial_oscillators, nominal_offset, oscillator_step, \
+from head_planner.core.cpg import CentralFeedback, NeighborPhase, initial_oscillators, nominal_offset, oscillator_step, \
     uniform_spacing
 from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
-from head_planner.module_side import joint_setpoint
-from head_planner.params import CPGParams, ShapeParams
+from head_planner.core.module_side import joint_setpoint
+from head_planner.core.params import CPGParams, ShapeParams
 from head_planner.shape_state import initial_shape_state
 
 TARGETS_US = {"head_step": 100.0, "module_setpoint": 20.0}

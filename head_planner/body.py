@@ -1,9 +1,9 @@
-"""Where the joints sit along the backbone, as arrays (head_planner.joints in plain floats)."""
+"""Where the joints sit along the backbone, as arrays (head_planner.core.joints in plain floats)."""
 from __future__ import annotations
 
 import numpy as np
 
-from head_planner.joints import (  # noqa: F401 (re-exported)
+from head_planner.core.joints import (  # noqa: F401 (re-exported)
     DEFAULT_MODULES, MODULE_LENGTH_M, active_arc_length_list, active_joint_list, module_count,
 )
 

@@ -2,7 +2,7 @@
 
 `InProcessController.step` is exactly the head step followed by each module's
 own update, the split the distributed system runs across processes. The catalogue
-of names and parameters is head_planner.presets.
+of names and parameters is head_planner.core.presets.
 """
 from __future__ import annotations
 
@@ -11,14 +11,14 @@ from typing import Sequence
 
 import numpy as np
 
-from head_planner.cpg import (
+from head_planner.core.cpg import (
     CentralFeedback, NeighborPhase, Oscillator, initial_oscillators, nominal_offset, uniform_spacing,
 )
 from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
-from head_planner.module_side import cpg_joint_update, joint_setpoint
-from head_planner.params import CPGParams, ShapeParams
-from head_planner.presets import CONTROLLER_NAMES, controller_params  # noqa: F401 (re-exported)
+from head_planner.core.module_side import cpg_joint_update, joint_setpoint
+from head_planner.core.params import CPGParams, ShapeParams
+from head_planner.core.presets import CONTROLLER_NAMES, controller_params  # noqa: F401 (re-exported)
 from head_planner.shape_state import ShapeState, initial_shape_state
 from head_planner.windows import windows_on_body
 

@@ -5,9 +5,9 @@ import math
 
 import numpy as np
 
-from head_planner.admittance import admittance_step
-from head_planner.cpg import CentralFeedback, signed_torque
-from head_planner.params import CPGParams
+from head_planner.core.admittance import admittance_step
+from head_planner.core.cpg import CentralFeedback, signed_torque
+from head_planner.core.params import CPGParams
 
 
 def central_feedback_step(
@@ -16,7 +16,7 @@ def central_feedback_step(
     """Eq. (13): the global offset ε driven by the mean signed torque of the live joints.
 
     The forcing is -g τ̄ (ε shrinks when the environment bends the joints further); the
-    sign and where it yields are derived in head_planner.cpg's docstring.
+    sign and where it yields are derived in head_planner.core.cpg's docstring.
     """
     signed = [signed_torque(tau, th) for tau, th in zip(torques, angles) if math.isfinite(tau)]
     mean = float(np.mean(signed)) if signed else 0.0

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from head_planner.admittance import Admittance, admittance_step
-from head_planner.params import ShapeParams
+from head_planner.core.admittance import Admittance, admittance_step
+from head_planner.core.params import ShapeParams
 from head_planner.shape_force import shape_forces
 from head_planner.shape_state import ShapeState, with_phase
 

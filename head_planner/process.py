@@ -35,17 +35,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from deploy.args import add_run_arguments, positive
 from head_planner import wire
 from head_planner.body import active_joint_arc_lengths, active_joint_indices
-from head_planner.controller import controller_params
-from head_planner.cpg import CentralFeedback, nominal_offset, uniform_spacing
+from head_planner.core.cpg import CentralFeedback, nominal_offset, uniform_spacing
+from head_planner.core.joints import DEFAULT_MODULES
+from head_planner.core.params import CPGParams, ShapeParams
+from head_planner.core.presets import controller_params
 from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
-from head_planner.params import CPGParams, ShapeParams
 from head_planner.shape_state import ShapeState, advance_state, initial_shape_state
 from head_planner.windows import windows_on_body
 from transport import keys, messages
+from transport.args import add_run_arguments, positive
 from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, HeadStatus, ModuleFeedback
@@ -451,7 +452,7 @@ def run_realtime(h: HeadProcess, stop: StopFlag) -> None:
 
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="snake head", description="The head: module feedback -> shape state broadcast.")
-    add_run_arguments(ap)
+    add_run_arguments(ap, DEFAULT_MODULES)
     ap.add_argument("--epoch", type=int, default=1, help="head epoch; modules obey the highest they have seen")
     ap.add_argument("--id", default="head", help="this head's process id (liveliness, ShapeState.sender)")
     ap.add_argument("--feedback-timeout", type=positive, default=0.05,

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from head_planner.shape_state import ShapeState
-from head_planner.window_edges import edge_phases as window_edge_phases, head_window
+from head_planner.core.window_edges import edge_phases as window_edge_phases, head_window
 from head_planner.windows import sigmoid, travelling_edge_derivatives
 
 

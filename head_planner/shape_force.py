@@ -13,7 +13,7 @@ import numpy as np
 
 from head_planner.shape import ShapeJacobian, shape_force, shape_jacobian
 from head_planner.shape_state import ShapeState
-from head_planner.window_edges import head_window
+from head_planner.core.window_edges import head_window
 
 
 def shape_forces(state: ShapeState, s: np.ndarray, torque: np.ndarray, with_omega_s: bool = True) -> ShapeJacobian:

@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from head_planner.module_side import CLOCK_RESOLUTION, WINDOW_COLUMNS, PlainShapeState, advance_plain, plain_state
-from head_planner.params import ShapeParams, window_births, window_padding
-from head_planner.window_edges import maintain_windows, travelling_edges
+from head_planner.core.module_side import CLOCK_RESOLUTION, WINDOW_COLUMNS, PlainShapeState, advance_plain, plain_state
+from head_planner.core.params import ShapeParams, window_births, window_padding
+from head_planner.core.window_edges import maintain_windows, travelling_edges
 from head_planner.windows import fixed_edges
 
 

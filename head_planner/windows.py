@@ -1,6 +1,6 @@
 """Activation windows: sigmoid rectangles (eq. 11) whose edges ride the wave's zero crossings.
 
-The edges' placement, births and retirements are head_planner.window_edges (plain floats,
+The edges' placement, births and retirements are head_planner.core.window_edges (plain floats,
 shared with the modules); this file holds the head's vectorized side.
 """
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from head_planner.window_edges import head_window
+from head_planner.core.window_edges import head_window
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:

@@ -5,8 +5,8 @@ One message carries either a shape-based state or the centralized CPG's feedback
 """
 from __future__ import annotations
 
-from head_planner.cpg import CentralFeedback
-from head_planner.module_side import central_feedback, plain_state  # noqa: F401 (central_feedback re-exported)
+from head_planner.core.cpg import CentralFeedback
+from head_planner.core.module_side import central_feedback, plain_state  # noqa: F401 (central_feedback re-exported)
 from head_planner.shape_state import ShapeState, from_plain
 from transport import messages
 

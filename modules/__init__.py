@@ -1,1 +1,1 @@
-"""modules package."""
+"""One SEA module: its control update (core), fault policy, hardware and process (no numpy, no PyBullet)."""

@@ -2,7 +2,7 @@
 
 No Zenoh, no clock: the process hands in the tick's encoder values, the
 shape state to obey and the input ages, and publishes what comes out. The
-setpoint is the controller core's module-side function (head_planner.module_side),
+setpoint is the controller core's module-side function (head_planner.core.module_side),
 so a module process computes exactly what the in-process controller computes.
 Nothing here imports numpy (tests/test_module_imports.py): a module computer's
 memory is for its own loop.
@@ -12,13 +12,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from head_planner.cpg import (
+from head_planner.core.cpg import (
     CentralFeedback, NeighborPhase, Oscillator, initial_oscillators, nominal_offset, uniform_spacing,
 )
-from head_planner.joints import active_arc_length_list, joint_arc_length
-from head_planner.module_side import central_feedback, cpg_joint_update, joint_setpoint, plain_state, quick_replace
-from head_planner.params import CPGParams, ShapeParams
-from head_planner.presets import controller_params
+from head_planner.core.joints import active_arc_length_list, joint_arc_length
+from head_planner.core.module_side import central_feedback, cpg_joint_update, joint_setpoint, plain_state, quick_replace
+from head_planner.core.params import CPGParams, ShapeParams
+from head_planner.core.presets import controller_params
 from modules.policy import HOLDING, OK, STOP_MODES, Deadlines, command_mode, hold_angle, module_status
 from modules.sea import SeaParams, clamp_to_joint_range, sea_external_torque
 from transport import messages

@@ -40,12 +40,13 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 
-from deploy.args import add_run_arguments, non_negative, positive
-from head_planner.cpg import NeighborPhase as CoreNeighbor
+from head_planner.core.cpg import NeighborPhase as CoreNeighbor
+from head_planner.core.joints import DEFAULT_MODULES
 from modules import core
 from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, ReopenWatch, pitch_command_due
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
 from transport import keys
+from transport.args import add_run_arguments, non_negative, positive
 from transport.inbox import Delivery, Inbox
 from transport.liveliness import declare_alive
 from transport.messages import TORQUE_LIMIT, TWO_PI, ModuleFeedback, NeighborPhase, ShapeState
@@ -460,7 +461,7 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--reopen-after", type=non_negative, default=REOPEN_AFTER,
                    help=f"realtime: an input silent this long (s) while the other comes steadily reopens the "
                         f"Zenoh session, then at doubling waits; 0: never (default {REOPEN_AFTER})")
-    add_run_arguments(ap)
+    add_run_arguments(ap, DEFAULT_MODULES)
     add_config_arguments(ap, mode_flag="--zenoh-mode")
     return ap
 

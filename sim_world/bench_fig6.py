@@ -463,7 +463,7 @@ def fig6_main(argv: list[str] | None = None) -> int:
     if args.seeds < EVALUATION_SEED:
         print(f"note: seeds from {args.seeds} include tuning seeds (below {EVALUATION_SEED})", file=sys.stderr)
     from head_planner.body import DEFAULT_MODULES, MODULE_LENGTH_M
-    from head_planner.params import WaveParams
+    from head_planner.core.params import WaveParams
 
     floor = slip_free_cycles_per_meter(DEFAULT_MODULES * MODULE_LENGTH_M, WaveParams().omega_s)
     seeds = list(range(args.seeds, args.seeds + args.trials))
@@ -499,7 +499,7 @@ def best_compliant(rows: list[dict]) -> str:
     controller has none to show, even where it ranks first.
     """
     from head_planner.controller import controller_params
-    from head_planner.params import ShapeParams
+    from head_planner.core.params import ShapeParams
 
     def compliant(name: str) -> bool:
         params = controller_params(name)

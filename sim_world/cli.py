@@ -1,4 +1,4 @@
-"""`snake trial`, `snake demo`, `snake bench world`: each a `main(argv) -> int`."""
+"""The in-process trial's flags and runs: `snake trial` (deploy.launch adds --mode), `snake bench world`."""
 from __future__ import annotations
 
 import argparse
@@ -9,15 +9,16 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from deploy.args import json_object, positive
 from sim_world.boards import BOARD_NAMES, DEFAULT_BOARD
 from sim_world.pegs import PEG_KINDS
+from transport.args import json_object, positive
 
 if TYPE_CHECKING:
     from sim_world.trial import TrialResult
 
 
-def _trial_parser(prog: str) -> argparse.ArgumentParser:
+def trial_parser(prog: str) -> argparse.ArgumentParser:
+    """The flags of one trial of the peg-array experiment."""
     parser = argparse.ArgumentParser(prog=prog, description="Run one trial of the peg-array experiment.")
     parser.add_argument("--controller", required=True, help="controller name (head_planner.controller)")
     parser.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
@@ -30,8 +31,6 @@ def _trial_parser(prog: str) -> argparse.ArgumentParser:
     parser.add_argument("--overrides", type=json_object, default=None, help="controller parameters, JSON object")
     parser.add_argument("--json", type=Path, default=None, help="write the result here")
     parser.add_argument("--plot", type=Path, default=None, help="write a top-view PNG here")
-    parser.add_argument("--mode", choices=("inprocess", "lockstep", "realtime"), default="inprocess",
-                        help="inprocess (default), or distributed through `snake launch`")
     return parser
 
 
@@ -73,12 +72,12 @@ def _write_outputs(result, json_path: Path | None, plot_path: Path | None) -> No
 
 
 def trial_main(argv: list[str]) -> int:
-    """`snake trial --controller NAME --seed N [...]`."""
-    args = _trial_parser("snake trial").parse_args(argv)
-    if args.mode != "inprocess":
-        from deploy.launch import trial_through_launch
+    """`snake trial --controller NAME --seed N [...]`, in this process."""
+    return run_inprocess(trial_parser("snake trial").parse_args(argv))
 
-        return trial_through_launch(args)
+
+def run_inprocess(args: argparse.Namespace) -> int:
+    """The trial of trial_parser's flags, in this process: result files, then a summary line."""
     result = _run("snake trial", args)
     if result is None:
         return 2
@@ -94,7 +93,7 @@ def demo_main(argv: list[str]) -> int:
     parser.add_argument("--controller", default="amp-wave-phase")
     parser.add_argument("--out", type=Path, default=Path("out"))
     args = parser.parse_args(argv)
-    trial_args = _trial_parser("snake demo").parse_args(["--controller", args.controller, "--seed", str(args.seed)])
+    trial_args = trial_parser("snake demo").parse_args(["--controller", args.controller, "--seed", str(args.seed)])
     result = _run("snake demo", trial_args)
     if result is None:
         return 2
@@ -118,7 +117,7 @@ def bench_world_main(argv: list[str]) -> int:
     parser.add_argument("--board", choices=BOARD_NAMES, default=DEFAULT_BOARD)
     parser.add_argument("--pegs", choices=PEG_KINDS, default=None, help="peg kind, overriding the board's")
     args = parser.parse_args(argv)
-    trial_args = _trial_parser("snake bench world").parse_args(
+    trial_args = trial_parser("snake bench world").parse_args(
         ["--controller", args.controller, "--seed", str(args.seed), "--duration", str(args.duration),
          "--board", args.board] + (["--pegs", args.pegs] if args.pegs else []))
     config = dataclasses.replace(_config(trial_args), stop_on_escape=False)

@@ -28,10 +28,11 @@ class MetricParams:
     jam_advance: float = 0.05  # m per nominal cycle
     jam_min_cycles: int = 2
     #: A body whose mean marker moves faster than this over `blowup_window` has left
-    #: physics (the slip-free gait moves it at 0.26 m/s; nothing in the snake can throw
-    #: its centre at 4x that): the trial stops as unstable and counts as jammed from
-    #: there to its time limit.
-    blowup_speed: float = 1.0  # m/s
+    #: physics: the slip-free gait moves it at 0.26 m/s, and a body wedged in a pinch
+    #: whose wound-up SEA springs let go shoots out at up to ~1.1 m/s, which is physics
+    #: and goes on. The trial stops as unstable and counts as jammed from there to its
+    #: time limit.
+    blowup_speed: float = 3.0  # m/s
     blowup_window: float = 0.05  # s
 
 

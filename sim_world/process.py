@@ -32,9 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from deploy.args import add_run_arguments, positive
+from head_planner.core.joints import DEFAULT_MODULES
 from sim_world.boards import DEFAULT_BOARD
 from transport import keys
+from transport.args import add_run_arguments, positive
 from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, EncoderReading, MotorCommand
@@ -185,7 +186,7 @@ class LockstepSource:
 @dataclasses.dataclass
 class StallMeter:
     """Episodes of ticks that started more than ``threshold`` s late. The motors keep their
-    commands through a stall's made-up ticks in simulated time (tuning/experiments/loop_delay.py)."""
+    commands through a stall's made-up ticks in simulated time (sim_world/experiments/loop_delay.py)."""
 
     threshold: float = STALL_S
     count: int = 0
@@ -301,7 +302,7 @@ def parser() -> argparse.ArgumentParser:
     from sim_world.pegs import PEG_KINDS
 
     ap = argparse.ArgumentParser(prog="snake world", description="PyBullet world: encoders out, commands in.")
-    add_run_arguments(ap)
+    add_run_arguments(ap, DEFAULT_MODULES)
     ap.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
     ap.add_argument("--board", choices=BOARD_NAMES, default=DEFAULT_BOARD, help="named peg board (sim_world.boards)")
     ap.add_argument("--pegs", choices=PEG_KINDS, default=None, help="peg kind, overriding the board's")
@@ -319,7 +320,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from head_planner.controller import controller_params
+    from head_planner.core.presets import controller_params
     from sim_world.trial import initial_conditions, run_loop
 
     args = parser().parse_args(argv)

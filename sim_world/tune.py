@@ -70,7 +70,7 @@ def _gain_dimensions(parameter: str) -> list[Dimension]:
 def search_space(controller: str) -> list[Dimension]:
     """The dimensions searched for a named controller (empty: nothing to tune)."""
     from head_planner.controller import controller_params
-    from head_planner.params import CPGParams
+    from head_planner.core.params import CPGParams
 
     params = controller_params(controller)
     if isinstance(params, CPGParams):

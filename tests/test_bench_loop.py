@@ -9,7 +9,7 @@ import json
 
 import pytest
 
-from tests.systemrun import finish, processes_with, start
+from systemrun import finish, processes_with, start
 
 pytestmark = pytest.mark.timeout(120)
 

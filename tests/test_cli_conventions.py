@@ -4,6 +4,7 @@
 - `snake --help` lists every command with a one-line description, `snake bench --help`
   every bench, both exit 0 and import none of the subcommands (a module computer never
   loads PyBullet to print a help text);
+- every command's and bench's target ("package.module:function") imports and is a function;
 - `COMMAND --help` exits 0 for every command and bench; `snake deploy --help` lists every
   verb, `router` included;
 - progress (`snake demo`, `snake launch`) is a line redrawn in place only on a terminal;
@@ -71,6 +72,14 @@ for argv in json.loads(sys.argv[1]):
     codes[" ".join(argv)] = [code, out.getvalue()]
 print(json.dumps(codes))
 """
+
+
+@pytest.mark.parametrize("target", sorted({t for t, _ in [*snake_cli.COMMANDS.values(), *snake_cli.BENCHES.values()]}))
+def test_every_target_imports_and_is_a_function(target):
+    import importlib
+
+    module_name, func = target.split(":")
+    assert callable(getattr(importlib.import_module(module_name), func))
 
 
 def test_every_command_and_bench_help_exits_0():

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from head_planner.admittance import Admittance, admittance_step
+from head_planner.core.admittance import Admittance, admittance_step
 from head_planner.controller import CONTROLLER_NAMES, controller_params, make_controller
-from head_planner.cpg import initial_oscillators, nominal_offset, uniform_spacing
+from head_planner.core.cpg import initial_oscillators, nominal_offset, uniform_spacing
 from head_planner.head import head_step
 from head_planner.shape import nominal_serpenoid
 from head_planner.shape_state import initial_shape_state
@@ -127,7 +127,7 @@ def test_push_moves_setpoint_toward_the_push_one_step(name, joint_s):
     """From any state, one step under a push moves the pushed joint's setpoint its way."""
     rng = np.random.default_rng(11)
     params = controller_params(name)
-    from head_planner.module_side import joint_setpoint
+    from head_planner.core.module_side import joint_setpoint
     for trial in range(20):
         state = initial_shape_state(params, joint_s, rng.uniform(0, 5))
         warm = rng.normal(0, 1.0, len(joint_s))
@@ -213,7 +213,7 @@ def _standing_cpg(name, joint_s, phase, overrides):
 
 @pytest.mark.parametrize("name", CPG_CONTROLLERS)
 def test_cpg_offset_yields_where_the_derivation_says(name, joint_s):
-    """ε alone, standing wave, held push on joint j: dθ_j ∝ -τ (j - m) sin 2φ_j (head_planner.cpg).
+    """ε alone, standing wave, held push on joint j: dθ_j ∝ -τ (j - m) sin 2φ_j (head_planner.core.cpg).
 
     The paper's τ sign θ is in quadrature with ∂θ_j/∂ε, so ε yields at a phase only where
     (j - m) sin 2φ_j < 0 (m the middle joint), and gives way the other way elsewhere.

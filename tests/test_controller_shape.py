@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from head_planner.controller import controller_params
-from head_planner.params import ShapeParams
+from head_planner.core.params import ShapeParams
 from head_planner.shape import nominal_serpenoid, shape_function, shape_jacobian, edge_phases
 from head_planner.shape_state import initial_shape_state, with_phase
 from head_planner.windows import activation_windows, windows_on_body

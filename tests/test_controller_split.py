@@ -9,7 +9,7 @@ import pytest
 
 from head_planner.controller import controller_params, make_controller
 from head_planner.head import head_step
-from head_planner.module_side import joint_setpoint
+from head_planner.core.module_side import joint_setpoint
 from head_planner.shape import shape_function
 from head_planner.shape_state import initial_shape_state
 

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from head_planner.controller import controller_params
-from head_planner.cpg import CentralFeedback
+from head_planner.core.cpg import CentralFeedback
 from head_planner.head import head_step
-from head_planner.module_side import joint_setpoint
+from head_planner.core.module_side import joint_setpoint
 from head_planner.shape_state import initial_shape_state
 from head_planner.wire import central_feedback, cpg_message, shape_message, shape_state
 from transport.schema import decode, encode

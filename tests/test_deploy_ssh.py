@@ -1,6 +1,6 @@
 """`snake deploy` against real SSH hosts: sshd in network namespaces, pyinfra from an operator namespace.
 
-Lab (deploy.netlab, prefix ``snkd``, 10.198.0.0/24): ``op`` (the operator's
+Lab (deploy.faultlab.netlab, prefix ``snkd``, 10.198.0.0/24): ``op`` (the operator's
 laptop: runs `snake deploy`), ``head``, ``m1``, ``m2``, ``m3``, each robot host
 with its own sshd, address and install directory. The hosts share this
 machine's filesystem but not its network: traffic goes only between the lab's
@@ -32,7 +32,7 @@ from pathlib import Path
 
 import pytest
 
-from deploy.netlab import Netlab, available
+from deploy.faultlab.netlab import Netlab, available
 from deploy.tcp_tuning import SYSCTLS
 
 usable, why = available()

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from deploy.netlab import Netlab, available
+from deploy.faultlab.netlab import Netlab, available
 from systemrun import ROOT
 
 usable, why = available()

@@ -95,7 +95,7 @@ def test_events_round_trip_through_a_log(caplog):
 
 
 def test_time_in_status_sums_the_intervals_and_counts_an_open_one_to_the_end():
-    from deploy.faults import time_in_status
+    from deploy.faultlab.faults import time_in_status
 
     ev = [{"event": "status", "status": "ok", "t": 0.0}, {"event": "status", "status": "safe_stop", "t": 1.0},
           {"event": "epoch", "t": 1.1}, {"event": "status", "status": "ok", "t": 1.3},
@@ -105,7 +105,7 @@ def test_time_in_status_sums_the_intervals_and_counts_an_open_one_to_the_end():
 
 
 def test_status_at_is_the_last_change_before_the_time():
-    from deploy.faults import status_at
+    from deploy.faultlab.faults import status_at
 
     ev = [{"event": "status", "status": "ok", "t": 0.5}, {"event": "epoch", "t": 0.7},
           {"event": "status", "status": "stale_encoders", "t": 1.0}]
@@ -113,7 +113,7 @@ def test_status_at_is_the_last_change_before_the_time():
 
 
 def test_a_module_dropped_before_its_kill_is_detected_by_its_token():
-    from deploy.faults import analyse_fault
+    from deploy.faultlab.faults import analyse_fault
 
     head = [{"event": "module_dropped", "index": 2, "reason": "age", "t": 9.98},
             {"event": "module_token", "index": 2, "alive": False, "t": 10.024},
@@ -128,7 +128,7 @@ def test_a_module_dropped_before_its_kill_is_detected_by_its_token():
 def test_a_partitioned_module_has_recovered_once_readmitted_and_working_again():
     # after the partition the head readmits module 2 at 5.1 s, but its encoders stay stale (the
     # world's link to it did not come back) until its session reopen: back to normal at 5.9 s
-    from deploy.faults import analyse_fault
+    from deploy.faultlab.faults import analyse_fault
 
     head = [{"event": "module_dropped", "index": 2, "reason": "age", "t": 3.05},
             {"event": "module_rejoined", "index": 2, "t": 5.1}]
@@ -147,7 +147,7 @@ def test_a_partitioned_module_has_recovered_once_readmitted_and_working_again():
 
 
 def test_the_table_tells_a_blow_up_stop_from_a_jam():
-    from deploy.faults import table
+    from deploy.faultlab.faults import table
 
     rows = [{"scenario": name, "transport": "tcp", "escaped": escaped, "unstable": unstable, "crashes": []}
             for name, escaped, unstable in (("a", True, False), ("b", False, False), ("c", False, True))]

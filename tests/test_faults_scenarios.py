@@ -1,6 +1,6 @@
 """Fault injection over a real network: every process on its own namespace host, Zenoh between them.
 
-Each test runs one realtime lab run of a 6-module robot (deploy.faults) with
+Each test runs one realtime lab run of a 6-module robot (deploy.faultlab.faults) with
 several faults in sequence, then compares the injectors' record with what the
 processes reported. The targets (docs/faults.md) are asserted with a margin for a loaded
 2-core machine (the figures measured go to the test output, `-rA`); the full
@@ -10,8 +10,8 @@ import json
 
 import pytest
 
-from deploy.faults import Fault, Scenario, analyse, run_scenario
-from deploy.netlab import available
+from deploy.faultlab.faults import Fault, Scenario, analyse, run_scenario
+from deploy.faultlab.netlab import available
 
 usable, why = available()
 pytestmark = pytest.mark.skipif(not usable, reason=why)

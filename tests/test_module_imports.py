@@ -2,7 +2,9 @@
 
 The subprocess decodes real head broadcasts from the wire, runs `modules.core.update`
 fresh and dead-reckoned (far enough for windows to be born and retired), and a CPG
-module; the setpoints must equal the in-process controller's, bit for bit.
+module; the setpoints must equal the in-process controller's, bit for bit. Of
+head_planner a module imports only the controller core (head_planner.core), and
+never the head process, the world, deployment or PyBullet.
 """
 import json
 import subprocess
@@ -14,7 +16,7 @@ import pytest
 from head_planner import wire
 from head_planner.controller import controller_params
 from head_planner.head import head_step
-from head_planner.module_side import joint_setpoint
+from head_planner.core.module_side import joint_setpoint
 from head_planner.shape_state import initial_shape_state
 from systemrun import ROOT
 from transport.schema import encode
@@ -41,7 +43,8 @@ cpg = core.make_spec(4, 18, "cpg-decentral")
 state, outputs = core.update(cpg, core.State(), core.Inputs(t=0.0, shape_t=0.0, motor=0.0, output=0.1, shape=None,
                              shape_age=float("inf"), encoder_age=0.0))
 out.append([outputs.setpoint])
-heavy = sorted({m.split(".")[0] for m in sys.modules} & {"numpy", "pybullet", "matplotlib", "sim_world"})
+heavy = sorted({m.split(".")[0] for m in sys.modules} & {"numpy", "pybullet", "matplotlib", "sim_world", "deploy"})
+heavy += sorted(m for m in sys.modules if m.startswith("head_planner.") and not m.startswith("head_planner.core"))
 print(json.dumps({"setpoints": out, "heavy": heavy}))
 """
 LATER = [0.0, 0.003, 0.05, 0.4, 1.3, 4.0]
@@ -75,3 +78,13 @@ def test_the_module_control_path_runs_without_numpy_and_matches_the_head(index):
     assert result["heavy"] == []
     assert result["setpoints"][:-1] == expected
     assert abs(result["setpoints"][-1][0]) <= np.pi / 2  # the CPG module ran too
+
+
+def test_the_module_process_imports_only_the_controller_core_of_head_planner():
+    code = ("import sys, modules.process\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numpy', 'pybullet', 'matplotlib', "
+            "'sim_world', 'deploy', 'snake_cli') or m.startswith('head_planner.') "
+            "and not m.startswith('head_planner.core')))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

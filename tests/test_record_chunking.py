@@ -72,7 +72,7 @@ def _assert_unchunked(path, n_messages: int) -> None:
 
 @pytest.mark.parametrize("chunked", [True, False])
 def test_the_writer_chunks_and_indexes_unless_told_not_to(tmp_path, chunked):
-    from deploy.mcap_io import McapLog, iter_recording
+    from deploy.recording.mcap_io import McapLog, iter_recording
 
     path = tmp_path / "log.mcap"
     log = McapLog(path) if chunked else McapLog(path, chunked=False)
@@ -130,7 +130,7 @@ def test_snake_record_is_chunked_by_default_and_plain_with_no_chunk(tmp_path):
             kill_group(proc)
     for name, (code, _out, err) in results.items():
         assert code == 0, f"{name}: exit {code}\n{err[-2000:]}"
-    from deploy.mcap_io import iter_recording
+    from deploy.recording.mcap_io import iter_recording
 
     counts = {name: len(list(iter_recording(tmp_path / f"{name}.mcap"))) for name in results}
     assert all(n > 20 for n in counts.values()), counts  # at 100 Hz for about 2.5 s, tokens too

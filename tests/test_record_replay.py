@@ -53,7 +53,7 @@ def run(tmp_path_factory):
 
 def first_lost_tick(path) -> int:
     """The first tick whose feedback or command of some module is not in the recording."""
-    from deploy.mcap_io import iter_recording
+    from deploy.recording.mcap_io import iter_recording
 
     got = {(r.schema, r.value["tick"], r.value["index"]) for r in iter_recording(path)
            if r.schema in ("ModuleFeedback", "MotorCommand")}
@@ -64,7 +64,7 @@ def first_lost_tick(path) -> int:
 
 def shape_by_tick(path) -> dict:
     """The first broadcast of each tick (re-sends repeat it), without stamp, seq and robot."""
-    from deploy.mcap_io import iter_recording
+    from deploy.recording.mcap_io import iter_recording
 
     out = {}
     for r in iter_recording(path):
@@ -79,7 +79,7 @@ _FEEDBACK: dict = {}
 
 def feedback_ticks(path) -> set:
     """(tick, module) of every recorded ModuleFeedback."""
-    from deploy.mcap_io import iter_recording
+    from deploy.recording.mcap_io import iter_recording
 
     if path not in _FEEDBACK:
         _FEEDBACK[path] = {(r.value["tick"], r.value["index"]) for r in iter_recording(path)
@@ -90,7 +90,7 @@ def feedback_ticks(path) -> set:
 def test_mcap_has_a_channel_per_key_with_its_schema(run):
     from mcap.reader import make_reader
 
-    from deploy.mcap_io import read_metadata
+    from deploy.recording.mcap_io import read_metadata
     from transport import protocol
     from transport.schema import decode, json_schema, pack
 
@@ -155,7 +155,7 @@ def _record_ends(data: bytes, wanted: int) -> list[int]:
 
 def _unchunked_copy(source, path) -> None:
     """The recording again, written with --no-chunk's layout (one record per message)."""
-    from deploy.mcap_io import McapLog, iter_recording
+    from deploy.recording.mcap_io import McapLog, iter_recording
 
     log = McapLog(path, chunked=False)
     for r in iter_recording(source):
@@ -167,7 +167,7 @@ def _unchunked_copy(source, path) -> None:
 
 
 def test_a_truncated_file_yields_every_complete_message_before_the_cut(run, tmp_path):
-    from deploy.mcap_io import iter_recording
+    from deploy.recording.mcap_io import iter_recording
 
     tmp, _ = run
     plain = tmp_path / "plain.mcap"
@@ -191,7 +191,7 @@ def test_a_truncated_file_yields_every_complete_message_before_the_cut(run, tmp_
 
 def test_a_truncated_chunked_file_yields_every_message_of_the_chunks_before_the_cut(run, tmp_path):
     """The default layout: a cut loses the chunk it falls in (at most one flush period), nothing before it."""
-    from deploy.mcap_io import iter_recording
+    from deploy.recording.mcap_io import iter_recording
 
     tmp, _ = run
     full = (tmp / "run.mcap").read_bytes()
@@ -217,7 +217,7 @@ def test_a_truncated_chunked_file_yields_every_message_of_the_chunks_before_the_
 
 
 def test_replay_into_the_head_alone_reproduces_its_broadcasts(run, tmp_path):
-    from deploy.mcap_io import read_metadata
+    from deploy.recording.mcap_io import read_metadata
     from transport.config import free_tcp_endpoint
 
     tmp, _ = run
@@ -274,8 +274,8 @@ def test_plot_of_the_recording_re_runs_the_same_path(run, tmp_path):
     import numpy as np
     from PIL import Image
 
-    from deploy.mcap_io import iter_recording
-    from deploy.plots import animate, from_recording, plot_top_view
+    from deploy.recording.mcap_io import iter_recording
+    from deploy.recording.plots import animate, from_recording, plot_top_view
 
     tmp, result = run
     data = from_recording(tmp / "run.mcap")

@@ -44,7 +44,7 @@ def test_the_module_process_imports_no_numpy_pybullet_or_matplotlib():
 
 def test_a_lockstep_module_waiting_for_its_first_frame_sleeps():
     """Before tick 0 there is nothing to re-send; it once spun there, starving a 36-module world's set-up."""
-    from deploy.bench_loop import proc_cpu_s
+    from deploy.loopbench.bench import proc_cpu_s
     from transport.config import free_tcp_endpoint
     from transport.testing import read_line
 

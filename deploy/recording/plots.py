@@ -73,7 +73,7 @@ class RunData:
 
 # -- sources ----------------------------------------------------------------------------
 def from_recording(path: Path, simulate: bool = True) -> RunData:
-    from deploy.mcap_io import iter_recording, read_metadata
+    from deploy.recording.mcap_io import iter_recording, read_metadata
 
     meta = read_metadata(path).get("run")
     shapes: list = []
@@ -168,7 +168,7 @@ def run_config(meta: dict, duration: float):
 def resimulate(meta: dict, per_tick: list[dict]) -> dict:
     """Step the run's world with the recorded commands; markers for the frames, the mean path."""
     from head_planner.controller import controller_params
-    from sim_world.loop import run_loop
+    from sim_world.trial import run_loop
 
     dt = 1.0 / float(meta.get("rate", 200.0))
     config, init = run_config(meta, (len(per_tick) + 1) * dt)
@@ -224,7 +224,7 @@ def from_json(path: Path, simulate: bool = True, modules: int | None = None) -> 
 def rerun_trial(record: dict, simulate: bool = True) -> RunData:
     """The trial again, in process, with the controller's trace, torques and body frames."""
     from head_planner.controller import make_controller
-    from sim_world.loop import in_process_source, run_loop
+    from sim_world.trial import in_process_source, run_loop
 
     mode = record.get("distributed", {}).get("mode", "inprocess")
     n = int(record.get("modules", 18))

@@ -1,4 +1,4 @@
-"""`snake record`: every message of a robot's key space into an MCAP file (layout: deploy/mcap_io.py).
+"""`snake record`: every message of a robot's key space into an MCAP file (layout: deploy/recording/mcap_io.py).
 
 A separate process with its own session, so recording never runs on a control
 loop's thread or GIL. The subscriber's callback only stamps the receive time and
@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from deploy.args import json_object, positive
+from transport.args import json_object, positive
 
 TOOL_ID = "recorder"
 
@@ -67,7 +67,7 @@ def wait_ready(session, robot: str, stop=None, ident: str = TOOL_ID, timeout: fl
 
 
 def main(argv: list[str] | None = None) -> int:
-    from deploy.mcap_io import FLUSH_EVERY, McapLog
+    from deploy.recording.mcap_io import FLUSH_EVERY, McapLog
     from transport import keys
     from transport.liveliness import declare_alive
     from transport.runtime import StopFlag, setup_logging

@@ -1,14 +1,13 @@
-"""The flags every process of a run shares (module, head, world, launch), parsed one way.
+"""The run flags every process of a run shares (module, head, world, launch), and small argparse types.
 
-Light on purpose (argparse and json only): a module computer imports it.
+Light on purpose (argparse and json only): a module computer imports it. The
+Zenoh session flags are transport.config's add_config_arguments.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
-
-from head_planner.joints import DEFAULT_MODULES
 
 TIME_MODES = ("lockstep", "realtime")
 DEFAULT_CONTROLLER = "amp-wave-phase"
@@ -57,11 +56,13 @@ def non_negative(text: str) -> float:
     return value
 
 
-def add_run_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """--controller, --modules, --mode, --rate, --initial-phase, --overrides, timeouts."""
+def add_run_arguments(parser: argparse.ArgumentParser, default_modules: int) -> argparse.ArgumentParser:
+    """--controller, --modules (default: the body's default_modules), --mode, --rate, --initial-phase,
+    --overrides, timeouts."""
     g = parser.add_argument_group("run")
     g.add_argument("--controller", default=DEFAULT_CONTROLLER, help=f"controller name (default {DEFAULT_CONTROLLER})")
-    g.add_argument("--modules", type=int, default=DEFAULT_MODULES, help=f"modules on the robot (default {DEFAULT_MODULES})")
+    g.add_argument("--modules", type=int, default=default_modules,
+                   help=f"modules on the robot (default {default_modules})")
     g.add_argument("--mode", choices=TIME_MODES, default="lockstep",
                    help="lockstep: the world's sim clock drives every process; realtime: wall clocks")
     g.add_argument("--rate", type=positive, default=DEFAULT_RATE, help="control rate, Hz (default 200)")

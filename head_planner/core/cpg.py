@@ -30,8 +30,8 @@ import math
 from dataclasses import dataclass
 from typing import Collection
 
-from head_planner.admittance import Admittance, admittance_step
-from head_planner.params import CPGParams
+from head_planner.core.admittance import Admittance, admittance_step
+from head_planner.core.params import CPGParams
 
 
 @dataclass(frozen=True)

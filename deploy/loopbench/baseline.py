@@ -1,12 +1,12 @@
 """The control loop written directly on zenoh-python: the baseline `snake bench loop` runs beside ours.
 
-`python -m deploy.bench_baseline {head|module|world} --hub EP --rate HZ --modules N [--index I]`,
-with ``$SNAKE_BENCH_PROBE`` naming the record to write at exit (deploy.bench_probe's format).
+`python -m deploy.loopbench.baseline {head|module|world} --hub EP --rate HZ --modules N [--index I]`,
+with ``$SNAKE_BENCH_PROBE`` naming the record to write at exit (deploy.loopbench.probe's format).
 
 Same process topology and message flow as our realtime system, nothing of our
 layer (no schema, no Decoder, no Inbox, no policy, no liveliness):
 
-- world: the same PyBullet trial loop (sim_world.loop.run_loop, so the machine
+- world: the same PyBullet trial loop (sim_world.trial.run_loop, so the machine
   carries the same physics load), one tick per period on the wall clock;
   publishes a msgpack encoder frame per tick, applies each module's newest
   command. Prints one JSON line once every module's command has arrived.
@@ -36,7 +36,7 @@ import time
 import msgpack
 import zenoh
 
-from deploy.bench_probe import ENV, Recorder
+from deploy.loopbench.probe import ENV, Recorder
 from modules.policy import PITCH_COMMAND_PERIOD
 
 WINDOWS = 4
@@ -179,10 +179,9 @@ def run_world(args, session, rec: Recorder, stop: Stop) -> None:
     import numpy as np
 
     from head_planner.controller import controller_params
-    from sim_world.loop import run_loop
     from sim_world.params import RobotParams
     from sim_world.pegs import PegParams
-    from sim_world.trial import TrialConfig, initial_conditions
+    from sim_world.trial import TrialConfig, initial_conditions, run_loop
 
     p, n = prefix(args.robot), args.modules
     robot = RobotParams() if n == RobotParams().n_modules else RobotParams(n_modules=n)
@@ -233,7 +232,7 @@ ROLES = {"head": run_head, "module": run_module, "world": run_world}
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m deploy.bench_baseline", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m deploy.loopbench.baseline", description=__doc__.splitlines()[0])
     ap.add_argument("role", choices=sorted(ROLES))
     ap.add_argument("--hub", required=True, help="endpoint to connect to (tcp/127.0.0.1:PORT)")
     ap.add_argument("--rate", type=float, default=200.0)

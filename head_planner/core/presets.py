@@ -4,8 +4,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from head_planner.admittance import Admittance
-from head_planner.params import CPGParams, ShapeParams, WaveParams
+from head_planner.core.admittance import Admittance
+from head_planner.core.params import CPGParams, ShapeParams, WaveParams
 
 _SPATIAL = frozenset({"amplitude", "omega_s"})
 _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {

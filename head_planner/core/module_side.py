@@ -12,9 +12,9 @@ import math
 from dataclasses import dataclass, fields
 from functools import cached_property
 
-from head_planner.cpg import CentralFeedback, NeighborPhase, Oscillator, oscillator_step
-from head_planner.params import CPGParams, ShapeParams, TRAVELLING_BASES, window_births, window_padding
-from head_planner.window_edges import edge_phases, head_window, maintain_windows, travelling_edges
+from head_planner.core.cpg import CentralFeedback, NeighborPhase, Oscillator, oscillator_step
+from head_planner.core.params import CPGParams, ShapeParams, TRAVELLING_BASES, window_births, window_padding
+from head_planner.core.window_edges import edge_phases, head_window, maintain_windows, travelling_edges
 
 #: Time differences below this are float rounding of the same tick, not elapsed time (s).
 CLOCK_RESOLUTION = 1e-9

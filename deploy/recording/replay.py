@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from deploy.args import positive
+from transport.args import positive
 
 FOLLOW_TIMEOUT = 5.0  # s to wait for the head to reach a tick before going on
 
@@ -66,7 +66,7 @@ def target_key(topic: str, source_robot: str, robot: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     import zenoh
 
-    from deploy.mcap_io import JSON_ENCODING, iter_recording
+    from deploy.recording.mcap_io import JSON_ENCODING, iter_recording
     from transport import keys, protocol
     from transport.runtime import StopFlag, setup_logging
     from transport.schema import pack

@@ -1,6 +1,11 @@
-"""Experiment (session 8): which of the realtime loop's imperfections cost escapes, in one process.
-The realtime runs miss seeds that one process escapes; this replays their imperfections one at a
-time on the in-process trial (100 Hz, 40 s, the escape scenarios' seeds):
+"""Which of the realtime loop's imperfections cost escapes: each is replayed, alone or combined, on
+the in-process trial (100 Hz, 40 s) over a range of seeds, and the script prints the escapes out of
+N, the median cycles per metre and one mark per seed (E escaped, U unstable). FACTORS names the
+imperfections, combined with "+" ("none" for the plain trial); $STREAM picks another random stream,
+$JOBS the worker processes (default 2). Run it as
+`python -m sim_world.experiments.loop_delay FACTORS FIRST_SEED N [CONTROLLER]`.
+
+Factors:
   fbD      the head sees each tick's torques D ticks late (fan-in latency);
   cmdD     the world applies each command D ticks late (encoder -> command latency);
   dropP    each tick, each active module with probability P drops out of the shape force (NaN
@@ -19,15 +24,12 @@ time on the in-process trial (100 Hz, 40 s, the escape scenarios' seeds):
   lead     with stall: through a stall's burst every motor has the wave's command for the burst's
            end (modules that kept commanding the wave through stale encoders), not its last one;
   slewR    after a hold (hold, stall), a module's command moves back to the wave at R rad/s at most.
-Factors combine with "+"; $STREAM picks another random stream. `python tuning/experiments/loop_delay.py FACTORS FIRST_SEED N [CONTROLLER]`
 """
 import os, re, sys, time, statistics
 from collections import deque
 from multiprocessing import Pool
 
 import numpy as np
-
-sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[2]))
 
 DROP_TICKS, HOLD_TICKS = 10, 3
 
@@ -45,8 +47,7 @@ def parse(factors: str) -> dict:
 
 def one(args):
     seed, factors, controller = args
-    from sim_world.trial import TrialConfig, initial_conditions, make_named_controller
-    from sim_world.loop import run_loop
+    from sim_world.trial import TrialConfig, initial_conditions, make_named_controller, run_loop
     from modules.sea import sea_external_torque
     from head_planner.body import active_joint_indices
     f = parse(factors)
@@ -69,7 +70,7 @@ def one(args):
     def shape_step(tau, t, dt, ahead=0.0):
         """The in-process controller's step, with the realtime head's time base (skip)."""
         from head_planner.head import head_step
-        from head_planner.module_side import joint_setpoint
+        from head_planner.core.module_side import joint_setpoint
         from head_planner.shape_state import initial_shape_state
         if head["state"] is None:
             head["state"], head["sent_at"] = initial_shape_state(ctrl.params, ctrl.joint_s, t), t

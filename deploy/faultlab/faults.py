@@ -1,7 +1,7 @@
 """`snake faults`: inject faults into a realtime run over a real network, measure what the system did.
 
 Every process of the run (hub/observer, world, head, standby head, each module,
-a flooder) runs on its own test host of a `deploy.netlab.Netlab`: a network
+a flooder) runs on its own test host of a `deploy.faultlab.netlab.Netlab`: a network
 namespace with its own 10.<net>.0.<n> address on a veth to a private bridge.
 Zenoh runs between those addresses only (``tcp/`` or ``udp/`` endpoints, the
 hub on the "hub" host, multicast scouting off); nothing else is ever addressed.
@@ -38,13 +38,13 @@ from typing import Any, Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from deploy.args import run_argv
+from deploy.faultlab.netlab import Netlab, NetlabError, available
 from deploy.graph import ZENOH_RUNTIME
 from deploy.launch import raise_world_priority, signal_group
-from deploy.netlab import Netlab, NetlabError, available
 from deploy.tcp_tuning import SYSCTLS
+from transport.args import run_argv
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PORT = 7447
 ROBOT = "faults"
 JOINT_LIMIT = 1.57  # rad, transport.messages.JOINT_LIMIT (not imported: no Zenoh in the harness)
@@ -231,7 +231,7 @@ class LabRun:
 
     def start(self) -> None:
         """Hub/observer first, then every process; returns at the world's first tick (bounded)."""
-        hub = self.spawn("hub", [sys.executable, "-m", "deploy.fault_observer", "--listen", self.endpoint("hub"),
+        hub = self.spawn("hub", [sys.executable, "-m", "deploy.faultlab.observer", "--listen", self.endpoint("hub"),
                                  "--robot", ROBOT, "--lease-ms", str(self.sc.lease_ms)], capture=True)
         self._wait(lambda: '"ready"' in _read(hub.out), 30.0, "the hub/observer")
         for name in ["world", "head"] + (["standby"] if self.sc.standby else []) + \
@@ -316,7 +316,7 @@ class LabRun:
     def flood(self, on: bool, rate: float = 100.0) -> float:
         if on:
             t = time.monotonic()
-            argv = [sys.executable, "-m", "deploy.fault_flood", "--robot", ROBOT, "--modules", str(self.sc.modules),
+            argv = [sys.executable, "-m", "deploy.faultlab.flood", "--robot", ROBOT, "--modules", str(self.sc.modules),
                     "--hub", self.endpoint("hub"), "--listen", self.endpoint("flood"), "--rate", repr(float(rate))]
             p = self.spawn("flood", argv, capture=True)
             return self._rec("flood_start", "all", t, pid=p.popen.pid, rate=rate)

@@ -10,7 +10,7 @@ Figures (all on ``time.monotonic()``, one clock for every process here):
 
 - fan-in: from the head's ``put`` of shape state k to the arrival, in the
   head process's subscription callback, of the last active module's feedback
-  whose ``shape_seq`` is k (deploy.bench_probe records both in the head).
+  whose ``shape_seq`` is k (deploy.loopbench.probe records both in the head).
   A broadcast misses its deadline when that fan-in is not complete within one
   control period (it never completes if some module never acted on state k).
 - encoder -> command: from the world's ``put`` of encoder frame k to the
@@ -23,7 +23,7 @@ Figures (all on ``time.monotonic()``, one clock for every process here):
   over the measured window; the head's controller ``step`` time.
 
 `snake bench loop` runs ours and the same loop written directly on
-zenoh-python (deploy.bench_baseline) one after the other at every rate (the
+zenoh-python (deploy.loopbench.baseline) one after the other at every rate (the
 order alternates between rates) and gives the ratio of ours to it. `snake
 bench scale` runs ours with more module processes at one rate, and the
 lockstep throughput: simulated s per wall s of the distributed lockstep trial
@@ -45,8 +45,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from deploy.bench_probe import ENV as PROBE_ENV
 from deploy.launch import STAR_ABOVE
+from deploy.loopbench.probe import ENV as PROBE_ENV
 
 STOP_GRACE = 10.0  # s: the probes write their records after SIGTERM
 TARGETS = {
@@ -223,7 +223,7 @@ def _nodes(spec: RunSpec, probes: dict[str, Path]):
             common += ("--config", spec.zenoh_config)
         if spec.client_mode:
             common += ("--zenoh-mode", "client")
-        base = (sys.executable, "-m", "deploy.bench_baseline")
+        base = (sys.executable, "-m", "deploy.loopbench.baseline")
         nodes = [Node("world", "world", (*base, "world", *common, "--seed", str(spec.seed), "--pegs", spec.pegs),
                       spec.rate, (), 1.0,
                       env={**env, PROBE_ENV: str(probes["world"])}),
@@ -244,7 +244,7 @@ def _nodes(spec: RunSpec, probes: dict[str, Path]):
     for node in build_graph(options).nodes:
         node = dataclasses.replace(node, command=(*node.command, *flags))
         if node.role in ("head", "world"):
-            node = dataclasses.replace(node, command=(sys.executable, "-m", "deploy.bench_probe", *node.command[1:]),
+            node = dataclasses.replace(node, command=(sys.executable, "-m", "deploy.loopbench.probe", *node.command[1:]),
                                        env={**node.env, PROBE_ENV: str(probes[node.role])})
         elif node.role == "module" and spec.module_wrapper and spec.kind == "proto":
             run = (spec.module_wrapper,) if spec.module_wrapper.endswith(".py") else ("-m", spec.module_wrapper)
@@ -267,7 +267,7 @@ def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
         p.unlink(missing_ok=True)
     hub = free_tcp_endpoint()
     if spec.kind == "plain":
-        from deploy.bench_baseline import plain_config
+        from deploy.loopbench.baseline import plain_config
 
         conf = plain_config(hub, serve=True, mode="router" if spec.client_mode else "peer")
         extra = {}

@@ -22,7 +22,7 @@ import sys
 import time
 from typing import Any
 
-from deploy.args import positive
+from transport.args import positive
 
 
 def parser() -> argparse.ArgumentParser:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from head_planner.admittance import Admittance
+from head_planner.core.admittance import Admittance
 
 #: Shape bases: travelling half-wave sigmoid windows (eq. 11), travelling Gaussian
 #: amplitude windows (eq. 10), one window over the whole body, one fixed window per joint.
@@ -105,7 +105,7 @@ class CPGParams:
     coupling: float = 9.57  # w of eq. (2), 1/s
     amplitude_rate: float = 10.0  # a of eq. (3), 1/s
     offset_gains: Admittance = Admittance(mass=0.05, damping=0.6, stiffness=1.0)  # Mε, Bε, Kε
-    # g of the feedback terms, with τext the environment's torque on the joint (signs: head_planner.cpg):
+    # g of the feedback terms, with τext the environment's torque on the joint (signs: head_planner.core.cpg):
     offset_feedback_gain: float = 0.0495  # ε forced by -g τ sign(θ), eqs. (13)/(15)
     amplitude_feedback_gain: float = 0.159  # A forced by +g τ sign(θ), eqs. (14)/(16)
     offset_bounds: tuple = (0.02, 1.5)  # rad between neighbours

@@ -1,4 +1,4 @@
-"""`python -m deploy.bench_probe <snake subcommand> [ARGS]`: one of our processes, with a recorder.
+"""`python -m deploy.loopbench.probe head|world|module [ARGS]`: one of our processes, with a recorder.
 
 Bench-only (``snake bench loop|scale``). The process runs unchanged (``snake head``,
 ``snake world``, ...); this wrapper only records, on ``time.monotonic()`` (one
@@ -16,6 +16,7 @@ resident memory: modules run unwrapped).
 """
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import sys
@@ -25,6 +26,8 @@ import time
 ENV = "SNAKE_BENCH_PROBE"
 RECORD = ("/head/shape", "/feedback", "/command", "/world/encoders")
 FIELDS = ("seq", "tick", "index", "shape_seq")
+#: the processes this wrapper runs: `snake ROLE` is the main(argv) of these modules
+PROCESSES = {"head": "head_planner.process", "world": "sim_world.process", "module": "modules.process"}
 
 
 class Recorder:
@@ -152,10 +155,12 @@ def main(argv: list[str] | None = None) -> int:
     install(rec)
     if argv and argv[0] == "head":
         time_head_step(rec)
-    import snake_cli
-
+    if not argv or argv[0] not in PROCESSES:
+        print(f"usage: python -m deploy.loopbench.probe {{{'|'.join(PROCESSES)}}} [ARGS]", file=sys.stderr)
+        return 2
+    process = importlib.import_module(PROCESSES[argv[0]])
     try:
-        code = snake_cli.main(argv)
+        code = process.main(argv[1:])
     finally:
         if path:
             rec.dump(path)

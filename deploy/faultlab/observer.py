@@ -1,6 +1,6 @@
 """The fault lab's hub and observer: serve the hub endpoint, print what is seen as JSON lines.
 
-Runs on the lab's "hub" host (`python -m deploy.fault_observer --listen tcp/10.x.0.1:7447`).
+Runs on the lab's "hub" host (`python -m deploy.faultlab.observer --listen tcp/10.x.0.1:7447`).
 It is the meeting point every process connects to (gossip then makes the mesh),
 and it reports, with ``time.monotonic()`` stamps, every liveliness token that
 comes or goes and every change of a head's status (active, epoch, degraded,

@@ -1,25 +1,23 @@
-"""Experiment (sessions 3, 5, 6): a dead module (8, or $DEAD_JOINT) in one process, from t = 1 s.
-Its torque leaves the shape force (NaN, as the distributed head does for a silent module) and
-its joint then: holds its last command (hold), goes limp (limp), is held straight (straight),
-creeps toward where it is pushed (dampedF, F the share per tick), or still follows the wave
-(sensor: only its torque lost). "+share[K]" adds its missing bend to its K yaw neighbours
-on each side ("+clipC": those bends within +-C rad, default 1.5); "+rearlimp" makes every
-joint behind it limp, "+rearF" scales their commands by F; "+nearlimp" makes its two yaw
-neighbours limp; "+virtualG" feeds the head, in place of NaN, G x the torque an obstacle holding
-the joint where it is stuck would make (README, "Where a dead joint hurts"). $CONTROLLER
-picks the controller (default amp-wave-phase).
-`python tuning/experiments/dead_joint.py MODE[+shareK][+clipC][+rearF|+rearlimp][+nearlimp][+virtualG] FIRST_SEED N`
-(then optionally '{"overrides"}')
+"""How much a dead module costs the gait: escapes and cycles per metre of in-process trials in which
+one module (8, or $DEAD_JOINT) dies at t = 1 s. Its torque leaves the shape force (NaN, as the
+distributed head does for a silent module) and MODE says what its joint then does: holds its last
+command (hold), goes limp (limp), is held straight (straight), creeps toward where it is pushed
+(dampedF, F the share per tick), or still follows the wave (sensor: only its torque is lost).
+"+shareK" adds its missing bend to its K yaw neighbours on each side ("+clipC": those bends within
++-C rad, default 1.5); "+rearlimp" makes every joint behind it limp, "+rearF" scales their commands
+by F; "+nearlimp" makes its two yaw neighbours limp; "+virtualG" feeds the head, in place of NaN,
+G x the torque an obstacle holding the joint where it is stuck would make. $CONTROLLER picks the
+controller (default amp-wave-phase). It prints the escapes out of N, the median cycles per metre and
+one mark per seed (E escaped, U unstable). Run it as
+`python -m sim_world.experiments.dead_joint MODE[+shareK][+clipC][+rearF|+rearlimp][+nearlimp][+virtualG] FIRST_SEED N ['{"overrides"}']`.
 """
 import json, os, sys, time, statistics
 import numpy as np
 from multiprocessing import Pool
-sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[2]))
 
 def one(args):
     seed, mode, overrides = args
-    from sim_world.trial import TrialConfig, initial_conditions, make_named_controller
-    from sim_world.loop import run_loop
+    from sim_world.trial import TrialConfig, initial_conditions, make_named_controller, run_loop
     from modules.sea import sea_external_torque
     from head_planner.body import active_joint_indices
     cfg = TrialConfig(controller=os.environ.get("CONTROLLER", "amp-wave-phase"), seed=seed, duration=40.0, control_dt=0.01,

@@ -1,8 +1,9 @@
-"""Experiment (session 6, README Benchmarks fix 10): do express REAL_TIME messages drop when a
-sender's tx thread is starved? 12 publisher processes each put 2 keys at 200 Hz (congestion
-DROP) to one subscriber over loopback for 25 s, beside LOAD busy loops (at nice -5 where allowed);
-prints what was lost.
-`python tuning/experiments/queue_drop.py [QUEUE_BATCHES (default: Zenoh's)] [LOAD (default 4)]`
+"""Whether express REAL_TIME Zenoh messages drop when a sender's tx thread is starved: 12 publisher
+processes each put 2 keys at 200 Hz (congestion DROP) to one subscriber over loopback for 25 s,
+beside LOAD busy loops (at nice -5 where allowed), and the subscriber prints one JSON line with
+the keys, the messages received and the messages lost. QUEUE_BATCHES sets the real-time tx
+queue's size (default: Zenoh's). Run it as
+`python -m deploy.loopbench.queue_drop [QUEUE_BATCHES] [LOAD (default 4)]`.
 """
 import json, os, subprocess, sys, time
 
@@ -60,7 +61,7 @@ if __name__ == "__main__":
     else:
         queue = sys.argv[1] if len(sys.argv) > 1 else ""
         load = int(sys.argv[2]) if len(sys.argv) > 2 else 4
-        me = [sys.executable, __file__]
+        me = [sys.executable, "-m", "deploy.loopbench.queue_drop"]
         spin = "import os\ntry: os.nice(-5)\nexcept OSError: pass\nwhile True: pass"  # ahead of us, as root
         busy = [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(load)]
         try:

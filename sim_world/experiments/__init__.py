@@ -1,0 +1,1 @@
+"""One-process experiments on the in-process trial, each run as `python -m sim_world.experiments.NAME`."""
