@@ -2,10 +2,10 @@
 
 * "paper" (the default, `PegParams()` and `WorldParams()`): irregular pegs with pinch
   points, dart-thrown with a minimum centre distance of two peg radii plus just over a
-  body diameter and a mean spacing far below saturation, so nearest-neighbour gaps
-  spread from 0.055 m to ~0.3 m, at the half-wave scale (0.38 m); pegs with the friction
-  of the braided sleeve on them (mu_peg 0.25); a 3 m field, 6 or more nominal cycles
-  from the centre.
+  body diameter and a mean spacing below saturation (0.18 m), so nearest-neighbour gaps
+  spread from 0.055 m to ~0.25 m, at the half-wave scale (0.38 m); the sleeve sliding on
+  smooth pegs (mu_peg 0.05); a 3.5 m field, 6 or more nominal cycles from the centre.
+  Calibrated on tuning seeds (docs/results.md, "Board calibration").
 * "slick": a saturated dart-thrown packing (minimum 0.15 m, mean 0.19 m) of
   near-frictionless pegs (mu_peg 0.02) in a 1.5 m field, where the open-loop wave
   glides.

@@ -50,8 +50,9 @@ class WorldParams:
     gravity: float = 9.81  # m/s^2, only sets the normal load of the friction model
     #: Regularization of Coulomb friction: F = -mu N v / sqrt(|v|^2 + eps^2).
     friction_eps: float = 0.005  # m/s
-    #: braided polyester sleeve on the pegs (PyBullet combines 1.0 * mu_peg); sim_world.boards
-    mu_peg: float = 0.25
+    #: the sleeve sliding on smooth pegs (PyBullet combines 1.0 * mu_peg); calibrated with the
+    #: paper board so the open-loop wave jams in a third or more of its trials (docs/results.md)
+    mu_peg: float = 0.05
     solver_iterations: int = 10
     #: natural frequency of the vertical spring that holds each piece in the board's plane
     plane_hz: float = 20.0

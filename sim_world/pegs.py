@@ -26,9 +26,12 @@ class PegParams:
     #: diameter (0.051 m), so the narrowest gaps are pinch points the body barely passes
     min_distance: float = 0.095
     #: irregular: target mean spacing 1/sqrt(density); lattices: the lattice spacing.
-    #: 0.25 m is far below saturation (~1.2 x min_distance): gaps spread from 0.055 to ~0.3 m
-    spacing: float = 0.25
-    field_radius: float = 3.0  # m, the outer boundary: 6 or more nominal cycles from the centre
+    #: 0.18 m is below saturation (~1.2 x min_distance): nearest-neighbour gaps spread from
+    #: 0.055 m (one body diameter) to ~0.25 m, at the half-wave scale
+    spacing: float = 0.18
+    #: m, the outer boundary: a glide at the slip-free pace needs 5-6 nominal cycles to take
+    #: the front half beyond it, a typical escape 6-10 (docs/results.md, "Board calibration")
+    field_radius: float = 3.5
     max_attempts_per_peg: int = 40  # dart throwing gives up after this many misses per peg
 
 

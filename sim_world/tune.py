@@ -102,6 +102,26 @@ def overrides_from_params(params: dict[str, float], base: dict | None = None) ->
     return out
 
 
+def shipped_point(controller: str, space: list[Dimension]) -> dict[str, float]:
+    """The shipped preset as a point of the search space (clipped into it): a study's first trial."""
+    from head_planner.controller import controller_params
+
+    params = controller_params(controller)
+    point: dict[str, float] = {}
+    for parameter in SHAPE_RANGES:
+        gains_of = getattr(params, f"{parameter}_gains", None)
+        if gains_of is None or f"{parameter}_K" not in {d.name for d in space}:
+            continue
+        loaded = gains_of.stiffness + K_SPRING * LOOP_SHARE[parameter]
+        point[f"{parameter}_K"] = gains_of.stiffness
+        point[f"{parameter}_wn"] = math.sqrt(loaded / gains_of.mass)
+        point[f"{parameter}_zeta"] = gains_of.damping / (2 * math.sqrt(loaded * gains_of.mass))
+    for d in space:
+        if d.name not in point and hasattr(params, d.name):
+            point[d.name] = float(getattr(params, d.name))
+    return {d.name: min(max(point[d.name], d.low), d.high) for d in space if d.name in point}
+
+
 def tuning_seeds(first: int, count: int) -> list[int]:
     """The tuning seeds first..first+count-1; ValueError unless all lie in 0..9999."""
     if count < 1:
@@ -277,6 +297,8 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(f"study {name!r} in {storage} is of {json.dumps(study.user_attrs)}, not {json.dumps(identity)}; "
                      f"choose another --study-name")
     counted = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    if not study.get_trials(deepcopy=False):
+        study.enqueue_trial(shipped_point(args.controller, space))  # the shipped gains as the baseline
     remaining = args.budget - len(study.get_trials(deepcopy=False, states=counted))
     print(f"study {name} in {storage}: {len(space)} dimensions, seeds {seeds[0]}..{seeds[-1]}, "
           f"{max(remaining, 0)} of {args.budget} trials to run")

@@ -6,7 +6,7 @@ import pytest
 
 from head_planner.controller import make_controller
 from sim_world.metrics import MetricParams, arc_length, jam_runs, smooth_path
-from sim_world.params import RobotParams, body_length
+from sim_world.params import RobotParams, WorldParams, body_length
 from sim_world.pegs import PegParams
 from sim_world.trial import TrialConfig, initial_conditions, make_named_controller, run_trial, start_phase, \
     trial_config
@@ -113,7 +113,7 @@ def test_the_result_reports_the_loads_on_the_joints_and_the_controllers_excursio
     ctrl = Excursive(make_named_controller(config, init))
     out = run_trial(config, controller=ctrl).to_json()
     assert out["excursions"] == ctrl.excursions() and out["loads"] == loads
-    assert out["pegs"]["board"] == "paper" and out["pegs"]["mu_peg"] == 0.25
+    assert out["pegs"]["board"] == "paper" and out["pegs"]["mu_peg"] == WorldParams().mu_peg
     assert out["initial"]["amplitude"] == init.amplitude
 
 
