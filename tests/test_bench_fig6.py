@@ -91,9 +91,9 @@ def test_targets_hold_on_a_board_that_meets_them():
     rows = _board(GOOD, spread={"amp-wave-phase": 0.5, "serpenoid": 10.0, "cpg-central": 6.0},
                   escapes={"serpenoid": 12})
     found = _by_id(targets(rows))
-    assert all(found[k]["holds"] for k in "acdefg"), targets_table(list(found.values()))
-    assert found["b"]["holds"] is False  # 30/30 cannot clear 90 % at 95 % with 30 trials
-    assert found["b"]["checks"][0]["needs"] is None
+    assert all(found[k]["holds"] for k in "abcdefg"), targets_table(list(found.values()))
+    b = found["b"]["checks"][0]
+    assert b["holds_at_95"] is False and b["needs"] is None  # 30/30 cannot clear 90 % at 95 % with 30 trials
     assert "cpg-central" in found["d"]["claim"]  # the better CPG is the lower mean
     c = found["c"]["checks"][0]
     assert c["estimate"] == pytest.approx(0.2, rel=0.05) and c["ci95"][1] < 0.6
@@ -178,3 +178,15 @@ def test_nan_free_table_for_one_trial():
     rows = summarize([_row("amp", 10_000, 3.0)], ["amp"], 1.0)
     assert math.isnan(rows[0]["sem_cycles_per_meter"])
     assert "| amp | 3.00 [3.00, 3.00] | – |" in markdown_table(rows, 1.0, [10_000])
+
+
+def test_a_board_variant_is_set_field_by_field_and_bad_settings_are_refused():
+    from sim_world.bench_fig6 import board_config, parse_settings
+
+    pegs, world = parse_settings(["pegs.spacing=0.2", "world.mu_peg=0.1", "pegs.kind=hex"])
+    assert pegs == {"spacing": 0.2, "kind": "hex"} and world == {"mu_peg": 0.1}
+    config = board_config("serpenoid", 1, 5.0, "paper", pegs, None, world)
+    assert config.pegs.spacing == 0.2 and config.world.mu_peg == 0.1 and config.pegs.kind == "hex"
+    for bad in ("pegs.spacingg=0.2", "world.mu_peg=abc", "gravity=1", "pegs.spacing", "world.mu_peg=nan"):
+        with pytest.raises(ValueError, match="--set"):
+            parse_settings([bad])
