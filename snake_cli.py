@@ -37,6 +37,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "tune": ("sim_world.tune:main", "random search of a controller's gains on the tuning seeds"),
     "loop": ("deploy.loopbench.bench:loop_main", "the distributed loop's latency, misses, CPU and memory"),
     "scale": ("deploy.loopbench.bench:scale_main", "more module processes: the loop's rates and lockstep throughput"),
+    "messages": ("transport.bench:main", "strict decode and encode of every message type against a bare msgpack unpackb"),
 }
 
 

@@ -61,7 +61,8 @@ class RunOptions:
     rate: float = 200.0
     seed: int = 0
     duration: float = 120.0
-    pegs: str = "irregular"
+    pegs: str | None = "irregular"  # None: the board's
+    board: str | None = None  # named peg board (sim_world.boards); None: the world's default
     spacing: float | None = None
     overrides: dict | None = None
     initial_phase: float = 0.0  # the seed's (launch computes it, sim_world.trial.initial_conditions)
@@ -75,8 +76,11 @@ def build_graph(o: RunOptions) -> Graph:
     """World, head and one node per module, all with the same run flags."""
     common = run_argv(o.controller, o.modules, o.mode, o.rate, o.initial_phase, o.overrides, o.robot)
     timing = ["--input-timeout", repr(o.input_timeout), "--resend", repr(o.resend)]
-    world = ["snake", "world", *common, *timing, "--seed", str(o.seed), "--duration", repr(o.duration),
-             "--pegs", o.pegs]
+    world = ["snake", "world", *common, *timing, "--seed", str(o.seed), "--duration", repr(o.duration)]
+    if o.pegs is not None:
+        world += ["--pegs", o.pegs]
+    if o.board is not None:
+        world += ["--board", o.board]
     if o.spacing is not None:
         world += ["--spacing", repr(o.spacing)]
     if not o.stop_on_escape:

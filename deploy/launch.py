@@ -3,9 +3,17 @@
 Every node runs in its own process group (its own session), so a Ctrl-C at
 the terminal reaches only the launcher, which then stops the nodes in order:
 SIGTERM to each group, a bounded wait, SIGKILL for any left. A node that dies
-is restarted if its policy says so; the run ends when the world ends. The
-world's stdout carries its progress (JSON lines); module feedback and
-HeadStatus, read over Zenoh, give the rest of the status line.
+is restarted if its policy says so; the run ends when the world ends, or
+when the world or the head dies (a run cut short). The world's stdout carries
+its progress (JSON lines); module feedback and HeadStatus, read over Zenoh,
+give the rest of the status line.
+
+Exits: a node that exits non-zero (and is not restarted) is named on one line with
+its exit status, and the launcher exits 1. A run cut short still leaves its result
+file: the world's own (it writes one when stopped), or, when the world itself died
+(a SIGKILL leaves nothing), the launcher's, from the world's last progress line;
+either is marked ``"partial": true`` with the ``"reason"``. Every flag is checked
+(``check_options``) before any process starts.
 """
 from __future__ import annotations
 
@@ -27,6 +35,7 @@ from deploy.graph import Graph, Node, RunOptions, build_graph, to_json
 from transport.args import DEFAULT_CONTROLLER, TIME_MODES, json_object, positive
 
 STOP_GRACE = 5.0  # s between SIGTERM and SIGKILL
+STOPPED_OK = (0, 130, 143)  # exit statuses of a node stopped by SIGTERM (or a signal: < 0)
 STATUS_PERIOD = 0.5  # s
 #: Above this many modules the processes are Zenoh clients of the launcher's router session
 #: (a star) instead of a full peer mesh: 72 peers make ~2,700 links and did not start in
@@ -128,6 +137,8 @@ class Supervisor:
                 run.proc.wait(2.0)
             except subprocess.TimeoutExpired:
                 pass
+            if run.node.role != "world":  # the world's status is the run's
+                self.events.append((time.monotonic(), run.node.name, f"stopped {run.proc.returncode}"))
         self.running.clear()
 
     def pids(self) -> list[int]:
@@ -202,6 +213,45 @@ class StatusView:
         self.head.close()
 
 
+def exit_text(code: int) -> str:
+    """An exit status as people read it: "1", or "-9 (SIGKILL)" for a signal."""
+    if code < 0:
+        try:
+            return f"{code} ({signal.Signals(-code).name})"
+        except ValueError:
+            return str(code)
+    return str(code)
+
+
+def check_options(o: RunOptions) -> None:
+    """Everything a run's processes would refuse, refused here first (ValueError, one line):
+    the module count, controller, overrides (types, and the ranges of the head's broadcast), rate,
+    board and seed."""
+    from head_planner.process import make_head_spec
+    from modules.core import make_spec
+    from sim_world.boards import board
+    from sim_world.cli import MAX_SEED
+    from transport.messages import MAX_MODULES
+
+    if isinstance(o.modules, bool) or not isinstance(o.modules, int) or not 2 <= o.modules <= MAX_MODULES:
+        raise ValueError(f"--modules must be 2..{MAX_MODULES}, got {o.modules}")
+    if isinstance(o.seed, bool) or not isinstance(o.seed, int) or not 0 <= o.seed <= MAX_SEED:
+        raise ValueError(f"--seed must be 0..2^63-1, got {o.seed}")
+    if o.board is not None:
+        board(o.board)
+    make_head_spec(o.controller, o.modules, o.overrides, o.initial_phase, o.rate)
+    make_spec(0, o.modules, o.controller, o.overrides, o.initial_phase, o.rate)
+
+
+def partial_result(options: RunOptions, progress: dict | None, reason: str) -> dict:
+    """The record of a run whose world left no result: what its last progress line said."""
+    p = progress or {}
+    return {"partial": True, "reason": reason, "controller": options.controller, "seed": options.seed,
+            "mode": options.mode, "modules": options.modules, "board": options.board,
+            "sim_time_s": p.get("t", 0.0), "displacement_m": p.get("displacement_m"), "escaped": None,
+            "last_progress": progress}
+
+
 def status_line(progress: dict | None, view: dict, n_modules: int) -> str:
     parts = []
     if progress:
@@ -228,11 +278,13 @@ def status_line(progress: dict | None, view: dict, n_modules: int) -> str:
 @dataclass
 class LaunchResult:
     code: int
-    result: dict | None
+    result: dict | None  # the world's result of a whole run (None: failed or cut short)
     json_path: Path
     log_dir: Path
     wall_s: float
     events: list
+    reason: str | None = None  # why the run failed or was cut short (one line)
+    partial: dict | None = None  # what json_path holds of a run cut short
 
 
 def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None = None, hub: str | None = None,
@@ -265,6 +317,8 @@ def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None
     sup = Supervisor(hub, log_dir, extra={"world": world_extra},
                      common=["--zenoh-mode", "client"] if star else [])
     code, progress, seen = 1, None, []
+    failures: list[str] = []  # one line per node that died
+    cut_short: str | None = None
     tty = show_status and sys.stderr.isatty()
     with open_session(conf) as session:
         view = StatusView(session, options.robot, options.modules)
@@ -297,8 +351,20 @@ def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None
                         if on_progress is not None:
                             on_progress(progress)
                 for run in sup.check():
-                    print(("\n" if tty else "") + f"snake launch: {run.node.name} exited {run.proc.returncode} "
-                          f"(log {run.log_path})", file=sys.stderr)
+                    rc = run.proc.returncode
+                    restarted = run.node.name in sup.running
+                    print(("\n" if tty else "") + f"snake launch: {run.node.name} exited {exit_text(rc)}"
+                          f"{', restarted' if restarted else ''} (log {run.log_path})", file=sys.stderr)
+                    if rc != 0 and not restarted:
+                        failures.append(f"{run.node.name} exited {exit_text(rc)}")
+                    if run.node.role == "head" and not restarted and cut_short is None:
+                        cut_short = f"head exited {exit_text(rc)}"
+                if cut_short is not None:  # no head: the world's run is over; it writes what it has
+                    signal_group(world.proc, signal.SIGTERM)
+                    try:
+                        world.proc.wait(STOP_GRACE)
+                    except subprocess.TimeoutExpired:
+                        pass
                 now = time.monotonic()
                 view.poll(now)
                 if now >= next_status:
@@ -308,22 +374,61 @@ def launch(options: RunOptions, json_path: Path | None = None, plot: Path | None
                         _show(status_line(progress, seen[-1], options.modules), tty)
                 if world.proc.poll() is not None:
                     code = world.proc.returncode
+                    if code != 0 and cut_short is None:
+                        failures.append(f"world exited {exit_text(code)}")
+                        cut_short = f"world exited {exit_text(code)}"
                     break
             if stop:
                 code = 130
+            elif cut_short is not None and code in (0, 130):
+                code = 1  # the world stopped because a node died: not the user's stop
         finally:
             if tty:
                 print(file=sys.stderr)
             sup.stop_all()
             view.close()
-    result = json.loads(json_path.read_text()) if json_path.exists() and code == 0 else None
-    if result is not None:  # what the launcher saw, beside the trial's own keys
-        result["launch"] = launch_record(seen, sup.events, time.monotonic() - wall0)
-        json_path.write_text(json.dumps(result, indent=1))
+    for line in _stderr_lines(sup, log_dir):  # nodes that died after the world, while stopping
+        failures.append(line)
+    written = None
+    if json_path.exists() and (code == 0 or cut_short is not None):
+        try:
+            written = json.loads(json_path.read_text())
+        except json.JSONDecodeError:
+            written = None
+    if cut_short is not None and not stop:
+        written = {**written, "partial": True, "reason": cut_short} if written else \
+            partial_result(options, progress, cut_short)
+    if written is not None:  # what the launcher saw, beside the trial's own keys
+        written["launch"] = launch_record(seen, sup.events, time.monotonic() - wall0)
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(written, indent=1))
+    reason = "; ".join(dict.fromkeys(failures)) or None
+    if code == 0 and reason is not None:
+        code = 1
+    if cut_short is not None and code == 0:
+        code = 1
     if code not in (0, 130):
-        print(f"snake launch: world exited {code}; logs in {log_dir}", file=sys.stderr)
-        _tail(log_dir / "world.log")
-    return LaunchResult(code, result, json_path, log_dir, time.monotonic() - wall0, sup.events)
+        if cut_short is not None:
+            print(f"snake launch: error: {reason or cut_short}; run cut short, partial result {json_path}, "
+                  f"logs in {log_dir}", file=sys.stderr)
+        else:
+            print(f"snake launch: error: {reason or f'world exited {exit_text(code)}'}; logs in {log_dir}",
+                  file=sys.stderr)
+        code = 1
+    whole = written if written is not None and not written.get("partial") and code == 0 else None
+    return LaunchResult(code, whole, json_path, log_dir, time.monotonic() - wall0, sup.events, reason or cut_short,
+                        written if written is not None and written.get("partial") else None)
+
+
+def _stderr_lines(sup: Supervisor, log_dir: Path) -> list[str]:
+    """Nodes that exited non-zero at the stop (their exit after SIGTERM is not a failure: a
+    signal's status or 0 is; anything else is, e.g. a traceback on the way out)."""
+    out = []
+    for _t, name, what in sup.events:
+        code = what.split()[1] if what.startswith("stopped ") else None
+        if code is not None and code.lstrip("-").isdigit() and int(code) not in STOPPED_OK and int(code) > 0:
+            out.append(f"{name} exited {code}")
+    return out
 
 
 def _show(text: str, tty: bool) -> None:
@@ -356,21 +461,26 @@ def _tail(path: Path, n: int = 15) -> None:
 def options_from_args(args) -> RunOptions:
     from sim_world.trial import start_phase
 
-    phase = start_phase(args.seed, args.pegs, args.spacing, args.modules)
+    phase = start_phase(args.seed, args.pegs, args.spacing, args.modules,
+                        **({"board": args.board} if args.board is not None else {}))
     return RunOptions(robot=args.robot, modules=args.modules, controller=args.controller, mode=args.mode,
                       rate=args.rate, seed=args.seed, duration=args.duration, pegs=args.pegs, spacing=args.spacing,
                       overrides=args.overrides, initial_phase=phase, input_timeout=args.input_timeout,
-                      stop_on_escape=not args.no_stop_on_escape)
+                      stop_on_escape=not args.no_stop_on_escape, board=args.board)
 
 
 def add_launch_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    from sim_world.boards import BOARD_NAMES
+    from sim_world.cli import seed_arg
     from sim_world.pegs import PEG_KINDS
     from transport.config import _robot_arg
 
     ap.add_argument("--modules", type=int, default=18)
     ap.add_argument("--controller", default=DEFAULT_CONTROLLER)
     ap.add_argument("--mode", choices=TIME_MODES, default="lockstep")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=seed_arg, default=0)
+    ap.add_argument("--board", choices=BOARD_NAMES, default=None,
+                    help="named peg board (sim_world.boards; default: the world's)")
     ap.add_argument("--robot", type=_robot_arg, default="sea")
     ap.add_argument("--duration", type=positive, default=120.0, help="time limit, s of simulated time")
     ap.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
@@ -395,11 +505,14 @@ def launch_main(argv: list[str]) -> int:
     add_launch_arguments(ap)
     ap.add_argument("--print-graph", action="store_true", help="print the process graph as JSON and exit")
     args = ap.parse_args(argv)
-    if not 2 <= args.modules <= 256:
-        print(f"snake launch: error: --modules must be 2..256, got {args.modules}", file=sys.stderr)
+    if args.join and not args.hub:
+        print("snake launch: error: --join needs --hub ENDPOINT", file=sys.stderr)
         return 2
     try:
+        if not 2 <= args.modules <= 256:
+            raise ValueError(f"--modules must be 2..256, got {args.modules}")
         options = options_from_args(args)
+        check_options(options)
         graph = build_graph(options)
     except ValueError as err:
         print(f"snake launch: error: {err}", file=sys.stderr)
@@ -440,9 +553,15 @@ def trial_through_launch(args) -> int:
     """`snake trial --mode lockstep|realtime`: the same trial, distributed (sim_world.cli's flags)."""
     from sim_world.trial import start_phase
 
-    phase = start_phase(args.seed, args.pegs, args.spacing)
-    options = RunOptions(controller=args.controller, mode=args.mode, seed=args.seed, duration=args.duration,
-                         pegs=args.pegs, spacing=args.spacing, overrides=args.overrides, initial_phase=phase)
+    try:
+        phase = start_phase(args.seed, args.pegs, args.spacing, board=args.board)
+        options = RunOptions(controller=args.controller, mode=args.mode, seed=args.seed, duration=args.duration,
+                             pegs=args.pegs, spacing=args.spacing, overrides=args.overrides, initial_phase=phase,
+                             board=args.board)
+        check_options(options)
+    except ValueError as err:
+        print(f"snake trial: error: {err}", file=sys.stderr)
+        return 2
     out = launch(options, args.json, args.plot)
     if out.result is None:
         return out.code or 1

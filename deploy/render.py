@@ -150,7 +150,7 @@ def access_control(inv: Inventory) -> dict:
         subjects.append({"id": f"host-{name}", "cert_common_names": [certs_mod.common_name(r, name)]})
         puts, tokens = [], []
         if name in heads:
-            puts += [keys.head_shape(r), keys.head_status(r)]
+            puts += [keys.head_shape(r), keys.head_cpg(r), keys.head_status(r)]
             tokens += [keys.all_alive(r, "head"), keys.all_alive(r, "standby")]
         for i in host.modules:
             puts += [keys.module_feedback(r, i), keys.module_command(r, i), keys.module_neighbor(r, i)]

@@ -24,11 +24,19 @@ older than ``--takeover-after``, takes over from the last state it heard
 (dead-reckoned to now, head_planner.shape_state.advance_state) with the next
 epoch. A head that hears a higher epoch than its own steps down and follows.
 Every such change is an ``EVENT`` line in the log.
+
+The head watches its robot (both modes, while active; ``watch_robot``): a module whose
+feedback says it follows another epoch (``shape_epoch`` not the head's own), or whose
+feedback is older than ``SILENT_AFTER`` (lockstep: at least ``--input-timeout``), makes
+the head degraded in its HeadStatus, and each change is an ``EVENT`` line
+(``module_epoch``, ``module_silent``, ``module_answering``). An exception in the loop ends
+the process with one line on stderr and exit status 1.
 """
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -40,7 +48,7 @@ from head_planner.body import active_joint_arc_lengths, active_joint_indices
 from head_planner.core.cpg import CentralFeedback, nominal_offset, uniform_spacing
 from head_planner.core.joints import DEFAULT_MODULES
 from head_planner.core.params import CPGParams, ShapeParams
-from head_planner.core.presets import controller_params
+from head_planner.core.presets import WireRange, controller_params
 from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
 from head_planner.shape_state import ShapeState, advance_state, initial_shape_state
@@ -52,7 +60,7 @@ from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, HeadStatus, ModuleFeedback
 from transport.rejections import RejectionCounter
 from transport.runtime import FixedRate, StopFlag, log_event, setup_logging
-from transport.schema import encode
+from transport.messages import INCARNATION, UINT64_MAX, encode, replace as replace_message
 from transport.staleness import Baselines, Staleness
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
     declare_control_publisher, declare_status_publisher, open_session
@@ -60,6 +68,7 @@ from transport.session import ConfigError, Decoder, add_config_arguments, config
 FEEDBACK, CLOCK, SHAPE = "feedback", "clock", "shape"
 STATUS_PERIOD = 0.1  # s
 TOKEN_WITNESS_AGE = 0.5  # s: a standby trusts a vanished head token only if it heard the modules this recently
+SILENT_AFTER = 1.0  # s: a module whose feedback is this old has stopped answering (watch_robot)
 
 
 # -- pure head logic ----------------------------------------------------------------
@@ -77,12 +86,28 @@ class HeadSpec:
         return isinstance(self.params, CPGParams)
 
 
+def broadcast_ranges() -> dict[str, WireRange]:
+    """The ShapeState fields' wire ranges, read from its JSON Schema (transport/messages.py declares
+    them once; a list field's range is its items'), for the overrides' checks."""
+    out: dict[str, WireRange] = {}
+    for name, prop in messages.json_schema(messages.ShapeState)["properties"].items():
+        prop = prop.get("items", prop)
+        lo_open = "exclusiveMinimum" in prop
+        lo, hi = prop.get("exclusiveMinimum", prop.get("minimum")), prop.get("maximum")
+        if lo is not None or hi is not None:
+            out[name] = (lo, hi, lo_open)
+    return out
+
+
 def make_head_spec(controller: str, n_modules: int, overrides: dict | None, initial_phase: float,
                    rate: float) -> HeadSpec:
-    """Raises ValueError for a controller, override or robot size that cannot be."""
-    if not 2 <= n_modules <= messages.MAX_MODULES:
+    """Raises ValueError for a controller, override, rate or robot size that cannot be, and for
+    overrides whose broadcast the ShapeState schema would refuse."""
+    if isinstance(n_modules, bool) or not isinstance(n_modules, int) or not 2 <= n_modules <= messages.MAX_MODULES:
         raise ValueError(f"--modules must be 2..{messages.MAX_MODULES}, got {n_modules}")
-    params = controller_params(controller, overrides, initial_phase)
+    if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+        raise ValueError(f"--rate must be a positive number of Hz, got {rate}")
+    params = controller_params(controller, overrides, initial_phase, broadcast_ranges())
     return HeadSpec(controller, params, n_modules, active_joint_arc_lengths(n_modules),
                     tuple(int(i) for i in active_joint_indices(n_modules)), 1.0 / rate)
 
@@ -119,7 +144,7 @@ def step(spec: HeadSpec, state: HeadState, torques: np.ndarray, angles: np.ndarr
 
 
 def to_message(state: HeadState, robot: str, sender: str, epoch: int, seq: int, stamp: float,
-               tick: int) -> messages.ShapeState:
+               tick: int) -> messages.ShapeState | messages.CpgFeedback:
     if state.central is not None:
         return wire.cpg_message(state.central, state.t, robot, sender, epoch, seq, stamp, tick)
     assert state.shape is not None, "a state is a shape or a central feedback"
@@ -135,6 +160,33 @@ def joint_inputs(spec: HeadSpec, feedback: dict[int, ModuleFeedback]) -> tuple[n
         if fb is not None:
             torques[j], angles[j] = fb.torque, fb.output_angle
     return torques, angles
+
+
+@dataclass(frozen=True)
+class RobotWatch:
+    """What the head sees of its robot: modules that follow another epoch, modules gone silent."""
+
+    foreign: dict[int, int]  # module -> the epoch it follows (not the head's)
+    silent: frozenset[int]  # modules heard once whose newest feedback is older than the deadline
+
+    @property
+    def degraded(self) -> bool:
+        return bool(self.foreign or self.silent)
+
+
+def watch_robot(last: dict[int, tuple[int, float]], expected: tuple[int, ...], own_epoch: int, now: float,
+                silent_after: float) -> RobotWatch:
+    """Pure: ``last`` maps a module to (shape_epoch, arrival) of its newest feedback.
+
+    A module follows another epoch when its newest feedback names one that is not ours
+    (0: it has obeyed no broadcast yet, which is not another head); it is silent when it
+    was heard and its newest feedback is older than ``silent_after``. A silent module's
+    epoch is not judged (it says nothing about now).
+    """
+    silent = frozenset(m for m in expected if m in last and now - last[m][1] > silent_after)
+    foreign = {m: last[m][0] for m in expected if m in last and m not in silent
+               and last[m][0] not in (0, own_epoch)}
+    return RobotWatch(foreign, silent)
 
 
 def n_windows(state: HeadState) -> int:
@@ -157,26 +209,34 @@ class HeadProcess:
         if args.mode == "lockstep":
             self.inbox.subscribe(keys.world_clock(self.robot), CLOCK)
         else:  # other heads' broadcasts: follow one (standby) or step down before a higher epoch
-            self.inbox.subscribe(keys.head_shape(self.robot), SHAPE, remote_only=True)
+            self.inbox.subscribe(self.broadcast_key(), SHAPE, remote_only=True)
         self.feedback_decoder = Decoder(self.robot, ModuleFeedback, counter=self.counter)
         self.clock_decoder = Decoder(self.robot, ClockTick, counter=self.counter)
-        self.shape_decoder = Decoder(self.robot, messages.ShapeState, counter=self.counter)
+        self.shape_decoder = Decoder(self.robot, messages.CpgFeedback if self.spec.is_cpg else messages.ShapeState,
+                                     counter=self.counter)
         self.watcher = LivelinessWatcher(session, self.robot)  # modules and the other heads
         self.delays = Baselines()
         self.freshness: dict[int, Staleness] = {}  # active module -> freshness of its feedback
         self.used: frozenset[int] = frozenset()  # active modules whose torque is in the shape force
-        self.leader: tuple[messages.ShapeState, float] | None = None  # (msg, effective arrival) newest broadcast of the highest other epoch
+        self.leader: tuple[messages.ShapeState | messages.CpgFeedback, float] | None = None  # (msg, effective arrival) newest broadcast of the highest other epoch
         self.top_epoch = -1  # highest epoch heard from another head
-        self.shape_pub = declare_control_publisher(session, keys.head_shape(self.robot))
+        self.top_heard = 0  # broadcasts heard at top_epoch: one alone (a stray or forged message) is no rival
+        self.shape_pub = declare_control_publisher(session, self.broadcast_key())
         self.status_pub = declare_status_publisher(session, keys.head_status(self.robot))
         self.seq = {"shape": 0, "status": 0}
         self.last_feedback: dict[int, tuple[ModuleFeedback, float]] = {}  # index -> (msg, arrival)
         self.clock: ClockTick | None = None
         self.state: HeadState | None = None
-        self.last_broadcast: messages.ShapeState | None = None
+        self.last_broadcast: messages.ShapeState | messages.CpgFeedback | None = None
         self.next_status = 0.0
         self.missed_ticks = 0  # realtime: control periods the loop missed
+        self.watch = RobotWatch({}, frozenset())  # the last watch_robot verdict
+        self.silent_after = max(SILENT_AFTER, args.input_timeout) if args.mode == "lockstep" else SILENT_AFTER
         self.token = declare_alive(session, self.robot, "head" if self.active else "standby", self.sender)
+
+    def broadcast_key(self) -> str:
+        """A shape-based head broadcasts its ShapeState, a centralized CPG head its CpgFeedback."""
+        return (keys.head_cpg if self.spec.is_cpg else keys.head_shape)(self.robot)
 
     def witnesses(self) -> tuple[int, ...]:
         """The few modules a standby listens to: proof that it still reaches the robot."""
@@ -232,11 +292,13 @@ class HeadProcess:
                 got.append(msg)
         return got
 
-    def hear_head(self, msg: messages.ShapeState, now: float) -> None:
+    def hear_head(self, msg: messages.ShapeState | messages.CpgFeedback, now: float) -> None:
         """Another head's broadcast: keep the newest of the highest epoch."""
-        at = self.delays.arrival(("head", msg.sender, msg.epoch), msg.stamp, now)
+        at = self.delays.arrival(("head", msg.sender, msg.inc), msg.stamp, now)
+        if msg.epoch == self.top_epoch:
+            self.top_heard += 1
         if msg.epoch > self.top_epoch:
-            self.top_epoch = msg.epoch
+            self.top_epoch, self.top_heard = msg.epoch, 1
             log_event(self.log, "heard_epoch", now, epoch=msg.epoch, sender=msg.sender, own=self.epoch,
                       active=self.active)
             self.leader = None
@@ -293,13 +355,13 @@ class HeadProcess:
         assert self.leader is not None, "a takeover follows a head it heard (takeover_reason)"
         msg, at = self.leader
         t = msg.t + (now - at)
-        if msg.basis == "cpg":
+        if isinstance(msg, messages.CpgFeedback):
             self.state = HeadState(t, central=wire.central_feedback(msg))
         else:
             assert isinstance(self.spec.params, ShapeParams), "a shape broadcast is followed by a shape-based head"
             self.state = HeadState(t, shape=advance_state(wire.shape_state(msg), self.spec.params, t))
         old = self.epoch
-        self.epoch = max(self.epoch, self.top_epoch) + 1
+        self.epoch = min(max(self.epoch, self.top_epoch) + 1, UINT64_MAX)  # saturates: never past the wire's range
         self.set_role(True)
         self.freshness.clear()
         self.used = frozenset()
@@ -324,7 +386,7 @@ class HeadProcess:
         if self.last_broadcast is not None:
             self.seq["shape"] += 1
             msg = self.last_broadcast
-            self.last_broadcast = messages.ShapeState(**{**msg.__dict__, "seq": self.seq["shape"], "stamp": now})
+            self.last_broadcast = replace_message(msg, seq=self.seq["shape"], stamp=now)
             self.shape_pub.put(encode(self.last_broadcast))
 
     def gone(self) -> frozenset[int]:
@@ -332,10 +394,32 @@ class HeadProcess:
         return frozenset(int(p.ident) for p in self.watcher.table.values()
                          if p.role == "module" and not p.alive and p.ident.isdigit())
 
+    def watch_modules(self, now: float) -> RobotWatch:
+        """watch_robot on the newest feedback, logging each module that starts or stops following
+        another epoch, goes silent or answers again."""
+        last = {m: (fb.shape_epoch, at) for m, (fb, at) in self.last_feedback.items()}
+        watch = watch_robot(last, self.spec.active, self.epoch, now, self.silent_after) if self.active \
+            else RobotWatch({}, frozenset())
+        old = self.watch
+        for m in sorted(set(watch.foreign) | set(old.foreign)):
+            if watch.foreign.get(m) != old.foreign.get(m) and not (m in watch.silent and m not in watch.foreign):
+                log_event(self.log, "module_epoch", now, index=m, epoch=watch.foreign.get(m, self.epoch),
+                          own=self.epoch, foreign=m in watch.foreign)
+        for m in sorted(watch.silent - old.silent):
+            log_event(self.log, "module_silent", now, index=m, age=round(now - self.last_feedback[m][1], 3))
+        for m in sorted(old.silent - watch.silent):
+            log_event(self.log, "module_answering", now, index=m)
+        if watch.degraded != old.degraded:
+            log_event(self.log, "robot_watch", now, degraded=watch.degraded, foreign=sorted(watch.foreign),
+                      silent=sorted(watch.silent))
+        self.watch = watch
+        return watch
+
     def status(self, now: float, fresh_within: float) -> None:
         if now < self.next_status or (self.state is None and self.active):
             return
         self.next_status = now + STATUS_PERIOD
+        watch = self.watch_modules(now)
         live = set(self.watcher.alive_modules())
         active = set(self.spec.active)
         if self.args.mode == "realtime":
@@ -349,9 +433,9 @@ class HeadProcess:
             rejected["overflow"] = self.inbox.overflow
         self.seq["status"] += 1
         self.status_pub.put(encode(HeadStatus(
-            robot=self.robot, sender=self.sender, epoch=self.epoch, active=self.active, stamp=now,
+            robot=self.robot, sender=self.sender, inc=INCARNATION, epoch=self.epoch, active=self.active, stamp=now,
             seq=self.seq["status"], t=self.state.t if self.state is not None else 0.0, alive=alive,
-            degraded=len(alive) < self.spec.n_modules,
+            degraded=len(alive) < self.spec.n_modules or watch.degraded,
             n_windows=n_windows(self.state) if self.state is not None else 0, rejected=rejected)))
 
     def close(self) -> None:
@@ -429,7 +513,7 @@ def run_realtime(h: HeadProcess, stop: StopFlag) -> None:
             log_event(h.log, "resumed", now, gap=late)
         h.collect(0.0)
         now = time.monotonic()
-        if h.active and h.top_epoch > h.epoch:
+        if h.active and h.top_epoch > h.epoch and h.top_heard >= 2:
             h.step_down(now)
         if not h.active:
             # after our own stall, what the others sent may still be on its way: judge next tick
@@ -482,6 +566,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     log = setup_logging("head", args.verbose)
     stop = StopFlag().install()
+    crashed = None
     try:
         with open_session(conf) as session:
             h = HeadProcess(session, spec, args, log)
@@ -490,6 +575,9 @@ def main(argv: list[str] | None = None) -> int:
             log_event(log, "up", sender=args.id, epoch=args.epoch, active=h.active)
             try:
                 (run_lockstep if args.mode == "lockstep" else run_realtime)(h, stop)
+            except Exception as exc:  # noqa: BLE001 - any fault of the loop ends the head, in one line
+                log.debug("the loop failed", exc_info=True)
+                crashed = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
             finally:
                 h.close()
                 log.info("stopped; rejected %s", h.counter.by_reason() or "nothing")
@@ -499,6 +587,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"snake head: error: {err}", file=sys.stderr)
         return 2
+    except Exception as exc:  # noqa: BLE001 - setting up or closing the session: one line, not a traceback
+        log.debug("the head failed", exc_info=True)
+        crashed = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+    if crashed is not None:
+        print(f"snake head: error: the loop stopped: {crashed}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -9,6 +9,7 @@ memory is for its own loop.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, replace
 
@@ -24,6 +25,7 @@ from modules.sea import SeaParams, clamp_to_joint_range, sea_external_torque
 from transport import messages
 
 MAX_MODULES = messages.MAX_MODULES
+JOINT_LIMIT = messages.JOINT_LIMIT  # rad: no command goes past it
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,8 @@ def make_spec(index: int, n_modules: int, controller: str, overrides: dict | Non
         raise ValueError(f"--rate must be a positive number of Hz, got {rate}")
     if stop_mode not in STOP_MODES:
         raise ValueError(f"safe stop must be one of {STOP_MODES}, got {stop_mode!r}")
-    if not (0 < deadlines.shape_late <= deadlines.shape_grace and deadlines.encoder_timeout > 0):
+    if not (0 < deadlines.shape_late <= deadlines.shape_grace and deadlines.encoder_timeout > 0
+            and deadlines.epoch_silence > 0 and all(map(math.isfinite, dataclasses.astuple(deadlines)))):
         raise ValueError(f"deadlines must be positive with shape_late <= shape_grace, got {deadlines}")
     params = controller_params(controller, overrides, initial_phase)  # validates even for pitch modules
     s = joint_arc_length(index, n_modules)
@@ -87,7 +90,7 @@ class Inputs:
     shape_t: float  # controller time at which to evaluate the shape (the head's time base)
     motor: float  # motor-side encoder, rad
     output: float  # output-side encoder, rad
-    shape: messages.ShapeState | None  # the newest state of the highest epoch
+    shape: messages.ShapeState | messages.CpgFeedback | None  # the newest broadcast of the epoch followed
     shape_age: float  # s since that state (inf: none yet)
     encoder_age: float  # s since the encoders were read
     previous: NeighborPhase | None = None  # CPG neighbours' last messages (None: none / end of chain)
@@ -149,12 +152,21 @@ def update(spec: ModuleSpec, state: State, inputs: Inputs) -> tuple[State, Outpu
         state, setpoint, neighbor = _cpg(spec, state, inputs, torque)
         mode = "position"
     else:
-        assert inputs.shape is not None, "an active module without a shape state is starting (HOLDING)"
+        assert isinstance(inputs.shape, messages.ShapeState), "an active module without a shape state is starting (HOLDING)"
         state = _with_core_shape(state, inputs.shape)
         setpoint, mode = joint_setpoint(state.core_shape, spec.params, spec.s, inputs.shape_t), "position"
-    command = clamp_to_joint_range(setpoint, spec.sea.joint_limit)
+    command = joint_command(setpoint, state.last_command, spec.sea.joint_limit)
     state = quick_replace(state, {"status": status, "hold": hold, "last_command": command})
     return state, Outputs(command, mode, float(setpoint), float(torque), status, neighbor)
+
+
+def joint_command(setpoint: float, last_command: float, joint_limit: float = JOINT_LIMIT) -> float:
+    """The motor command for a setpoint: within the joint limit (the tighter of the actuator's and
+    transport.messages.JOINT_LIMIT, ±1.57 rad); a setpoint that is not a number keeps the last command."""
+    limit = min(joint_limit, JOINT_LIMIT)
+    if not math.isfinite(setpoint):
+        setpoint = last_command if math.isfinite(last_command) else 0.0
+    return clamp_to_joint_range(setpoint, limit)
 
 
 def _with_core_shape(state: State, msg: messages.ShapeState) -> State:
@@ -172,7 +184,7 @@ def _cpg(spec: ModuleSpec, state: State, inputs: Inputs, torque: float) -> tuple
         osc = _initial_oscillators(spec, inputs.t)[position]
     e0 = eps0(spec)
     msg = inputs.shape
-    central = central_feedback(msg) if msg is not None and msg.basis == "cpg" else CentralFeedback(e0, 0.0, 0.0)
+    central = central_feedback(msg) if isinstance(msg, messages.CpgFeedback) else CentralFeedback(e0, 0.0, 0.0)
     osc, setpoint, neighbor = cpg_joint_update(osc, params, e0, central, torque, inputs.output,
                                                inputs.previous, inputs.following, spec.dt)
     return replace(state, oscillator=osc), setpoint, neighbor

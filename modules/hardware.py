@@ -14,9 +14,11 @@ from typing import Protocol
 from transport import keys
 from transport.inbox import Delivery, Inbox
 from transport.messages import EncoderReading, MotorCommand
-from transport.schema import INCONSISTENT, encode
+from transport.messages import INCARNATION, encode
+from transport.rejections import INCONSISTENT
 from transport.session import Decoder, declare_control_publisher
-from transport.staleness import DelayBaseline
+from transport.rejections import REPLAYED
+from transport.staleness import DelayBaseline, NewerGate
 
 ENCODERS = "encoders"
 
@@ -31,6 +33,7 @@ class Reading:
     tick: int
     received: float  # local monotonic time of arrival
     fresh_at: float  # when it would have arrived on time (DelayBaseline); its age is now - fresh_at
+    sync: int = 0  # +1 whenever the ticks start over (a restarted world, or a re-sync after a bad tick)
 
 
 class Hardware(Protocol):
@@ -51,6 +54,8 @@ class SimulatedHardware:
         self._fresh = False
         self._seq = 0
         self._delay = DelayBaseline()
+        self._sync = 0
+        self._ticks = NewerGate()  # ticks newer within the world's incarnation (transport.staleness)
         self.bind(session, inbox)
 
     def bind(self, session, inbox: Inbox) -> None:
@@ -67,13 +72,20 @@ class SimulatedHardware:
             self.decoder.counter.reject(delivery.raw.key, INCONSISTENT, now,
                                         f"frame of {msg.n_modules} modules, robot has {self.n_modules}")
             return False
-        if self._newest is not None and msg.tick < self._newest.tick:
-            return False  # an old frame (resent or reordered)
-        if self._newest is not None and msg.tick == self._newest.tick:
-            return False  # the world resent the frame of a tick already read
+        if not self._ticks.accepts(msg.inc, msg.tick, now):
+            if not self._ticks.is_duplicate(msg.inc, msg.tick):  # not the world's resend of a tick read
+                self._ticks = self._ticks.refuse()
+                self.decoder.counter.reject(delivery.raw.key, REPLAYED, now,
+                                            f"tick {msg.tick} after {self._ticks.last} (incarnation {msg.inc:#x})")
+            return False
+        if self._ticks.last is not None and not (msg.inc == self._ticks.inc and msg.tick > self._ticks.last):
+            self._sync += 1  # ticks start over: a restarted world, or a re-sync past an extreme tick
+            if msg.inc != self._ticks.inc:  # another process: its own clock
+                self._delay = DelayBaseline()
+        self._ticks = self._ticks.accept(msg.inc, msg.tick, now)
         self._delay = self._delay.seen(msg.stamp, now)
         self._newest = Reading(msg.motor_angle[self.index], msg.output_angle[self.index], msg.t, msg.tick, now,
-                               self._delay.effective_arrival(msg.stamp, now))
+                               self._delay.effective_arrival(msg.stamp, now), self._sync)
         self._fresh = True
         return True
 
@@ -89,7 +101,7 @@ class SimulatedHardware:
 
     def write(self, motor_angle: float, mode: str, t: float, tick: int) -> None:
         self._seq += 1
-        self._pub.put(encode(MotorCommand(robot=self.robot, index=self.index, stamp=time.monotonic(),
+        self._pub.put(encode(MotorCommand(robot=self.robot, inc=INCARNATION, index=self.index, stamp=time.monotonic(),
                                           seq=self._seq, tick=tick, t=t, motor_angle=motor_angle, mode=mode)))
 
     def close(self) -> None:

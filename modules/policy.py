@@ -5,6 +5,11 @@ advances it from the state's own time) for ``shape_grace`` seconds, then
 safe-stop. Encoders late: safe-stop at once (no measurement, no control).
 A safe stop holds the angle latched when it began, or goes limp (no torque:
 the joint follows the environment), as the deployment chooses (``STOP_MODES``).
+
+Which head to obey (``epoch_to_follow``): the highest epoch heard, until its head has
+been silent for ``epoch_silence`` s; then a broadcast of any other epoch is obeyed
+again, so a robot taken by a foreign or a healed old head returns to the live one
+when that head goes quiet. ``outranks`` is the one epoch comparison.
 """
 from __future__ import annotations
 
@@ -31,6 +36,31 @@ class Deadlines:
     shape_late: float = 0.0075  # older than this: dead reckoning (LATE_PERIODS at 200 Hz)
     shape_grace: float = 0.25  # dead reckoning this long, then safe stop
     encoder_timeout: float = 0.05  # encoders older than this: safe stop
+    epoch_silence: float = 1.0  # the followed epoch's head silent this long: obey a live lower epoch
+
+
+#: what a module does with a head's broadcast (epoch_to_follow)
+SAME_EPOCH, NEW_EPOCH, FALLBACK_EPOCH, IGNORE_EPOCH = "same", "new_epoch", "fallback_epoch", "old_epoch"
+
+
+def outranks(epoch: int, followed: int) -> bool:
+    """Does a broadcast of ``epoch`` take the robot from the head of ``followed``? (The one place
+    an epoch is compared with another.)"""
+    return epoch > followed
+
+
+def epoch_to_follow(followed: int, followed_heard: float | None, epoch: int, now: float, silence: float) -> str:
+    """What a module following ``followed`` (last heard at ``followed_heard``; None: never) does with
+    a broadcast of ``epoch`` arriving at ``now``: SAME_EPOCH, NEW_EPOCH (it outranks the followed one),
+    FALLBACK_EPOCH (a lower or rival epoch, obeyed because the followed head has been silent for
+    ``silence`` s) or IGNORE_EPOCH. Pure: times are arguments, in any one clock."""
+    if epoch == followed:
+        return SAME_EPOCH
+    if outranks(epoch, followed):
+        return NEW_EPOCH
+    if followed_heard is None or now - followed_heard >= silence:
+        return FALLBACK_EPOCH
+    return IGNORE_EPOCH
 
 
 def module_status(shape_age: float, encoder_age: float, deadlines: Deadlines, needs_shape: bool = True) -> str:

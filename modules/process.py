@@ -21,7 +21,9 @@ writes the command and feedback. Two waiting policies around the same update:
 Faults (docs/faults.md): the head's broadcast late -> dead reckoning for
 ``--shape-grace`` s, then a safe stop that holds or goes limp (``--safe-stop``);
 encoders older than ``--encoder-timeout`` -> safe stop at once. Only the
-highest head epoch seen is obeyed. Realtime: an input once heard and silent
+highest head epoch seen is obeyed, until its head has been silent for
+``--epoch-silence`` s: then the broadcasts of a live head of another epoch are
+obeyed again (modules.policy.epoch_to_follow). Realtime: an input once heard and silent
 for ``--reopen-after`` s while the other comes steadily reopens the Zenoh
 session (fresh links and declarations, for a link Zenoh does not restore;
 modules.policy.ReopenWatch); so does every input silent after the module was
@@ -38,21 +40,22 @@ import logging
 import math
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from head_planner.core.cpg import NeighborPhase as CoreNeighbor
 from head_planner.core.joints import DEFAULT_MODULES
 from modules import core
-from modules.policy import LATE_PERIODS, STOP_MODES, Deadlines, ReopenWatch, pitch_command_due
+from modules.policy import IGNORE_EPOCH, LATE_PERIODS, SAME_EPOCH, STOP_MODES, Deadlines, ReopenWatch, \
+    epoch_to_follow, pitch_command_due
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
 from transport import keys
 from transport.args import add_run_arguments, non_negative, positive
 from transport.inbox import Delivery, Inbox
 from transport.liveliness import declare_alive
-from transport.messages import TORQUE_LIMIT, TWO_PI, ModuleFeedback, NeighborPhase, ShapeState
+from transport.messages import TORQUE_LIMIT, TWO_PI, CpgFeedback, ModuleFeedback, NeighborPhase, ShapeState
 from transport.rejections import RejectionCounter
 from transport.runtime import RateMeter, StopFlag, log_event, setup_logging
-from transport.schema import INCONSISTENT, encode
+from transport.messages import INCARNATION, encode, replace as replace_message
 from transport.staleness import Baselines
 from transport.session import ConfigError, Decoder, add_config_arguments, close_session, config_from_args, \
     declare_control_publisher, open_raw_session
@@ -74,16 +77,21 @@ class Received:
     neighbors: dict = field(default_factory=dict)  # module index -> {tick: (msg, arrival)}
     newest_neighbor: dict = field(default_factory=dict)  # module index -> (msg, arrival)
     old_epoch: int = 0  # states ignored because a higher epoch was seen
+    silence: float = Deadlines().epoch_silence  # s: the followed head this quiet, another epoch is obeyed
+    epoch_heard: float | None = None  # arrival of the followed epoch's newest state
 
     def add_shape(self, msg: ShapeState, now: float) -> str | None:
-        """Keep a state of the highest epoch; "old_epoch" if ignored, "new_epoch" if it raised the epoch."""
-        if msg.epoch < self.epoch:
+        """Keep a state of the epoch followed (modules.policy.epoch_to_follow); "old_epoch" if ignored,
+        "new_epoch" if it raised the epoch, "fallback_epoch" if the followed head fell silent."""
+        what = epoch_to_follow(self.epoch, self.epoch_heard, msg.epoch, now, self.silence)
+        if what == IGNORE_EPOCH:
             self.old_epoch += 1
-            return "old_epoch"
+            return what
         changed = None
-        if msg.epoch > self.epoch:
-            self.epoch, self.shapes, self.newest_shape = msg.epoch, {}, None
-            changed = "new_epoch"
+        if what != SAME_EPOCH:
+            self.epoch, self.shapes, self.newest_shape, self.epoch_heard = msg.epoch, {}, None, None
+            changed = what
+        self.epoch_heard = now if self.epoch_heard is None else max(self.epoch_heard, now)
         self.shapes[msg.tick] = (msg, now)
         if len(self.shapes) > _KEEP_TICKS:
             del self.shapes[min(self.shapes)]
@@ -116,9 +124,9 @@ class ModuleProcess:
         self.hw = SimulatedHardware(session, self.inbox, robot, spec.index, spec.n_modules,
                                     encoder_decoder(robot, self.counter))
         self.reopens = 0  # sessions reopened (ModuleProcess.reopen)
-        self.shape_decoder = Decoder(robot, ShapeState, counter=self.counter)
+        self.shape_decoder = Decoder(robot, CpgFeedback if spec.is_cpg else ShapeState, counter=self.counter)
         self.neighbor_decoder = Decoder(robot, NeighborPhase, counter=self.counter)
-        self.rx = Received()
+        self.rx = Received(silence=spec.deadlines.epoch_silence)
         self.state = core.State()
         self.rate = RateMeter()
         self.seq = {"feedback": 0, "neighbor": 0}
@@ -137,7 +145,7 @@ class ModuleProcess:
         self.neighbor_pub = declare_control_publisher(session, keys.module_neighbor(robot, spec.index)) \
             if spec.is_cpg else None
         if spec.is_active:
-            self.inbox.subscribe(keys.head_shape(robot), SHAPE)
+            self.inbox.subscribe((keys.head_cpg if spec.is_cpg else keys.head_shape)(robot), SHAPE)
         if spec.is_cpg:
             for m in (spec.previous, spec.following):
                 if m is not None:
@@ -188,12 +196,11 @@ class ModuleProcess:
             self.hw.accept(d, now)
         elif d.tag == SHAPE:
             msg = self.shape_decoder.decode(d.raw, now)
-            if msg is not None and (msg.basis == "cpg") != self.spec.is_cpg:
-                self.counter.reject(d.raw.key, INCONSISTENT, now, f"basis {msg.basis!r} for {self.spec.controller}")
-            elif msg is not None:
-                what = self.rx.add_shape(msg, self.delays.arrival(("head", msg.sender, msg.epoch), msg.stamp, now))
-                if what == "new_epoch":
-                    log_event(self.log, "epoch", now, index=self.spec.index, epoch=msg.epoch, sender=msg.sender)
+            if msg is not None:
+                what = self.rx.add_shape(msg, self.delays.arrival(("head", msg.sender, msg.inc), msg.stamp, now))
+                if what in ("new_epoch", "fallback_epoch"):
+                    log_event(self.log, "epoch", now, index=self.spec.index, epoch=msg.epoch, sender=msg.sender,
+                              fallback=what == "fallback_epoch")
                 elif what == "old_epoch" and (msg.sender, msg.epoch) not in self.ignored_heads:
                     self.ignored_heads.add((msg.sender, msg.epoch))
                     log_event(self.log, "ignored_epoch", now, index=self.spec.index, epoch=msg.epoch,
@@ -201,7 +208,7 @@ class ModuleProcess:
         elif d.tag == NEIGHBOR:
             msg = self.neighbor_decoder.decode(d.raw, now)
             if msg is not None:
-                self.rx.add_neighbor(msg, self.delays.arrival(("neighbor", msg.index), msg.stamp, now))
+                self.rx.add_neighbor(msg, self.delays.arrival(("neighbor", msg.index, msg.inc), msg.stamp, now))
 
     # -- output -------------------------------------------------------------------
     def publish(self, reading, inputs: core.Inputs, out: core.Outputs, tick: int, now: float,
@@ -226,7 +233,7 @@ class ModuleProcess:
     def _send_feedback(self, reading, out: core.Outputs, shape, tick: int, t: float, now: float) -> None:
         self.seq["feedback"] += 1
         fb = ModuleFeedback(
-            robot=self.robot, index=self.spec.index, stamp=now, seq=self.seq["feedback"], tick=tick, t=t,
+            robot=self.robot, inc=INCARNATION, index=self.spec.index, stamp=now, seq=self.seq["feedback"], tick=tick, t=t,
             output_angle=reading.output, motor_angle=reading.motor,
             torque=_clip(out.torque, TORQUE_LIMIT), setpoint=_clip(out.setpoint, TWO_PI), status=out.status,
             shape_seq=shape.seq if shape is not None else 0, shape_epoch=shape.epoch if shape is not None else 0,
@@ -236,7 +243,7 @@ class ModuleProcess:
         if out.neighbor is not None:
             assert self.neighbor_pub is not None, "only a CPG module has neighbour messages, and their publisher"
             self.seq["neighbor"] += 1
-            nb = NeighborPhase(robot=self.robot, index=self.spec.index, stamp=now, seq=self.seq["neighbor"],
+            nb = NeighborPhase(robot=self.robot, inc=INCARNATION, index=self.spec.index, stamp=now, seq=self.seq["neighbor"],
                                tick=tick, t=t, phase=out.neighbor.phase,
                                signed_torque=_clip(out.neighbor.signed_torque, TORQUE_LIMIT),
                                coupling_offset=out.neighbor.offset)
@@ -276,7 +283,7 @@ def _clip(value: float, limit: float) -> float:
 
 
 def _with(msg, **changes):
-    return replace(msg, **changes)
+    return replace_message(msg, **changes)
 
 
 # -- lockstep -------------------------------------------------------------------------
@@ -284,6 +291,7 @@ def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
     """Tick k when its inputs are here (or their wait ran out); see the module docstring."""
     spec, args = p.spec, p.args
     done: int | None = None
+    done_sync = 0
     last_sent = time.monotonic()
     missed = {"shape": False, "neighbor": False}
     initial: dict | None = None
@@ -299,6 +307,8 @@ def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
             for d in p.inbox.drain():
                 p.dispatch(d, now)
         reading = p.hw.peek()
+        if reading is not None and done is not None and reading.sync != done_sync:
+            done = None  # the world's ticks started over (restart, or a re-sync past an extreme tick)
         if reading is None or (done is not None and reading.tick <= done):
             if done is not None and now - last_sent >= args.resend:
                 p.resend(now)
@@ -331,7 +341,7 @@ def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
         p.state, out = core.update(spec, p.state, inputs)
         p.rate.tick(now)
         p.publish(reading, inputs, out, k, now)
-        done, last_sent, give_up = k, now, math.inf
+        done, done_sync, last_sent, give_up = k, reading.sync, now, math.inf
 
 
 def _lockstep_neighbors(p: ModuleProcess, k: int, initial: dict | None):
@@ -458,6 +468,9 @@ def parser() -> argparse.ArgumentParser:
                    help=f"dead-reckon this long (s), then safe-stop (default {d.shape_grace})")
     g.add_argument("--encoder-timeout", type=positive, default=d.encoder_timeout,
                    help=f"encoders older than this (s): safe stop (default {d.encoder_timeout})")
+    g.add_argument("--epoch-silence", type=positive, default=d.epoch_silence,
+                   help=f"the followed head's broadcasts silent this long (s): obey a live head of another "
+                        f"epoch (default {d.epoch_silence})")
     g.add_argument("--reopen-after", type=non_negative, default=REOPEN_AFTER,
                    help=f"realtime: an input silent this long (s) while the other comes steadily reopens the "
                         f"Zenoh session, then at doubling waits; 0: never (default {REOPEN_AFTER})")
@@ -470,7 +483,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         shape_late = args.shape_late if args.shape_late is not None else LATE_PERIODS / args.rate
-        deadlines = Deadlines(shape_late, args.shape_grace, args.encoder_timeout)
+        deadlines = Deadlines(shape_late, args.shape_grace, args.encoder_timeout, args.epoch_silence)
         spec = core.make_spec(args.index, args.modules, args.controller, args.overrides, args.initial_phase,
                               args.rate, deadlines=deadlines, stop_mode=args.safe_stop)
         conf = config_from_args(args)

@@ -17,11 +17,26 @@ if TYPE_CHECKING:
     from sim_world.trial import TrialResult
 
 
+#: seeds are numpy SeedSequence entropy: non-negative integers (this bound keeps them in uint64)
+MAX_SEED = 2**63 - 1
+
+
+def seed_arg(text: str) -> int:
+    """--seed: an integer 0..2^63-1, or a clear error."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be 0..2^63-1, got {text}")
+    return value
+
+
 def trial_parser(prog: str) -> argparse.ArgumentParser:
     """The flags of one trial of the peg-array experiment."""
     parser = argparse.ArgumentParser(prog=prog, description="Run one trial of the peg-array experiment.")
     parser.add_argument("--controller", required=True, help="controller name (head_planner.controller)")
-    parser.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="trial seed: pegs and initial conditions")
     parser.add_argument("--board", choices=BOARD_NAMES, default=DEFAULT_BOARD,
                         help=f"named peg board (sim_world.boards), default {DEFAULT_BOARD}")
     parser.add_argument("--pegs", choices=PEG_KINDS, default=None, help="peg kind, overriding the board's")
@@ -112,7 +127,7 @@ def bench_world_main(argv: list[str]) -> int:
 
     parser = argparse.ArgumentParser(prog="snake bench world", description=bench_world_main.__doc__)
     parser.add_argument("--controller", default="amp-wave-phase")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed_arg, default=0)
     parser.add_argument("--duration", type=positive, default=120.0)
     parser.add_argument("--board", choices=BOARD_NAMES, default=DEFAULT_BOARD)
     parser.add_argument("--pegs", choices=PEG_KINDS, default=None, help="peg kind, overriding the board's")

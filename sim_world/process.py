@@ -41,7 +41,7 @@ from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, EncoderReading, MotorCommand
 from transport.rejections import RejectionCounter
 from transport.runtime import FixedRate, StopFlag, log_event, setup_logging
-from transport.schema import encode
+from transport.messages import INCARNATION, encode
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
     declare_control_publisher, open_session
 
@@ -78,9 +78,9 @@ class WorldLink:
         assert self.frame is not None, "re-sends follow a publish"
         tick, t, motor, output = self.frame
         self.seq += 1
-        self.enc_pub.put(encode(EncoderReading(robot=self.robot, stamp=now, seq=self.seq, tick=tick, t=t,
+        self.enc_pub.put(encode(EncoderReading(robot=self.robot, inc=INCARNATION, stamp=now, seq=self.seq, tick=tick, t=t,
                                                n_modules=self.n, motor_angle=motor, output_angle=output)))
-        self.clock_pub.put(encode(ClockTick(robot=self.robot, stamp=now, seq=self.seq, tick=tick, t=t, dt=self.dt)))
+        self.clock_pub.put(encode(ClockTick(robot=self.robot, inc=INCARNATION, stamp=now, seq=self.seq, tick=tick, t=t, dt=self.dt)))
 
     def collect(self, timeout: float, newest_only: bool = False) -> list[MotorCommand]:
         """The commands that came (waiting at most ``timeout`` s for the first).
@@ -299,11 +299,12 @@ def trial_config(args):
 
 def parser() -> argparse.ArgumentParser:
     from sim_world.boards import BOARD_NAMES
+    from sim_world.cli import seed_arg
     from sim_world.pegs import PEG_KINDS
 
     ap = argparse.ArgumentParser(prog="snake world", description="PyBullet world: encoders out, commands in.")
     add_run_arguments(ap, DEFAULT_MODULES)
-    ap.add_argument("--seed", type=int, default=0, help="trial seed: pegs and initial conditions")
+    ap.add_argument("--seed", type=seed_arg, default=0, help="trial seed: pegs and initial conditions")
     ap.add_argument("--board", choices=BOARD_NAMES, default=DEFAULT_BOARD, help="named peg board (sim_world.boards)")
     ap.add_argument("--pegs", choices=PEG_KINDS, default=None, help="peg kind, overriding the board's")
     ap.add_argument("--spacing", type=positive, default=None, help="peg spacing, m, overriding the board's")
@@ -321,12 +322,16 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from head_planner.core.presets import controller_params
+    from head_planner.process import broadcast_ranges
     from sim_world.trial import initial_conditions, run_loop
 
     args = parser().parse_args(argv)
     try:
+        from transport.messages import MAX_MODULES
+        if not 2 <= args.modules <= MAX_MODULES:
+            raise ValueError(f"--modules must be 2..{MAX_MODULES}, got {args.modules}")
         config = trial_config(args)
-        omega_t = controller_params(args.controller, args.overrides).wave.omega_t
+        omega_t = controller_params(args.controller, args.overrides, ranges=broadcast_ranges()).wave.omega_t
         conf = config_from_args(args)
     except (ValueError, ConfigError) as err:
         print(f"snake world: error: {err}", file=sys.stderr)

@@ -8,7 +8,7 @@ from head_planner.head import head_step
 from head_planner.core.module_side import joint_setpoint
 from head_planner.shape_state import initial_shape_state
 from head_planner.wire import central_feedback, cpg_message, shape_message, shape_state
-from transport.schema import decode, encode
+from transport.messages import decode, encode
 from transport import messages
 
 
@@ -32,7 +32,9 @@ def test_shape_state_round_trip_is_exact(name, joint_s):
 
 def test_cpg_feedback_round_trip():
     central = CentralFeedback(1.0471975511965979, -0.125, 0.3)
-    msg = decode(encode(cpg_message(central, 3.25, "sea", "head-a", 0, 1, 3.0)), messages.ShapeState)
-    assert central_feedback(msg) == central
+    msg = decode(encode(cpg_message(central, 3.25, "sea", "head-a", 0, 1, 3.0)), messages.CpgFeedback)
+    assert central_feedback(msg) == central and msg.inc == messages.INCARNATION
     with pytest.raises(ValueError):
-        shape_state(msg)
+        central_feedback(decode(encode(shape_message(initial_shape_state(controller_params("central", initial_phase=2.0),
+                                                                         [0.1, 0.2], 0.0), "sea", "h", 1, 1, 0.0)),
+                                messages.ShapeState))

@@ -142,7 +142,7 @@ def test_acl_lets_each_host_publish_only_its_own_keys():
     acl = access_control(inv)
     assert acl["enabled"] and acl["default_permission"] == "deny"
     rules = {r["id"]: r for r in acl["rules"]}
-    assert rules["publish-head"]["key_exprs"] == [keys.head_shape("sea"), keys.head_status("sea")]
+    assert rules["publish-head"]["key_exprs"] == [keys.head_shape("sea"), keys.head_cpg("sea"), keys.head_status("sea")]
     m0 = rules["publish-m0"]["key_exprs"]
     assert keys.module_feedback("sea", 2) in m0 and keys.module_feedback("sea", 3) not in m0
     assert keys.head_shape("sea") not in m0

@@ -19,13 +19,13 @@ from head_planner.head import head_step
 from head_planner.core.module_side import joint_setpoint
 from head_planner.shape_state import initial_shape_state
 from systemrun import ROOT
-from transport.schema import encode
+from transport.messages import encode
 
 MODULE_SIDE = r"""
 import json, sys
 from modules import core
 from transport.messages import ShapeState
-from transport.schema import decode
+from transport.messages import decode
 cases = json.loads(sys.stdin.read())
 out = []
 for case in cases:

@@ -25,7 +25,7 @@ CHUNK_OPCODE = 0x06
 def _feedback(i: int, seq: int) -> bytes:
     from transport.messages import ModuleFeedback, encode
 
-    return encode(ModuleFeedback(robot=ROBOT, index=i, stamp=1.0 + seq * 0.01, seq=seq, tick=seq, t=seq * 0.01,
+    return encode(ModuleFeedback(robot=ROBOT, inc=1, index=i, stamp=1.0 + seq * 0.01, seq=seq, tick=seq, t=seq * 0.01,
                                  output_angle=0.1, motor_angle=0.2, torque=0.0, setpoint=0.1, status="ok",
                                  shape_seq=seq, shape_epoch=0, loop_rate_hz=100.0))
 
@@ -99,7 +99,7 @@ pub = session.declare_publisher(f"snake/{robot}/module/0/feedback")
 print("ready", flush=True)
 seq, end = 0, time.monotonic() + seconds
 while time.monotonic() < end:
-    pub.put(encode(ModuleFeedback(robot=robot, index=0, stamp=time.monotonic(), seq=seq, tick=seq, t=seq * 0.01,
+    pub.put(encode(ModuleFeedback(robot=robot, inc=1, index=0, stamp=time.monotonic(), seq=seq, tick=seq, t=seq * 0.01,
                                   output_angle=0.1, motor_angle=0.2, torque=0.0, setpoint=0.1, status="ok",
                                   shape_seq=seq, shape_epoch=0, loop_rate_hz=100.0)))
     seq += 1

@@ -10,7 +10,9 @@ real processes over Zenoh on loopback) is shared by the tests:
   chunks that end before the cut (the default, chunked layout), or of the records that end
   before it (the ``--no-chunk`` layout);
 - replayed into a head alone (recorded clock and feedback, no modules, no world), the head
-  makes the same broadcasts, field for field, as in the recorded run;
+  makes the same broadcasts, field for field, as in the recorded run (on a busy machine
+  too: the head waits for every tick's feedback however slow the replay, the replay starts
+  once the head is up, and a broadcast copy the second recorder drops is not compared);
 - `snake plot` re-runs the physics with the recorded commands: the path equals the run's,
   bit for bit, and every figure and the animation are written.
 """
@@ -22,6 +24,7 @@ import random
 import signal
 import struct
 import subprocess
+import time
 
 import pytest
 
@@ -63,14 +66,15 @@ def first_lost_tick(path) -> int:
 
 
 def shape_by_tick(path) -> dict:
-    """The first broadcast of each tick (re-sends repeat it), without stamp, seq and robot."""
+    """The first broadcast of each tick (re-sends repeat it), without the header fields of the
+    sending process (stamp, seq, incarnation) and the robot."""
     from deploy.recording.mcap_io import iter_recording
 
     out = {}
     for r in iter_recording(path):
         if r.schema == "ShapeState":
             v = r.value
-            out.setdefault(v["tick"], {k: x for k, x in v.items() if k not in ("stamp", "seq", "robot")})
+            out.setdefault(v["tick"], {k: x for k, x in v.items() if k not in ("stamp", "seq", "inc", "robot")})
     return out
 
 
@@ -92,7 +96,7 @@ def test_mcap_has_a_channel_per_key_with_its_schema(run):
 
     from deploy.recording.mcap_io import read_metadata
     from transport import protocol
-    from transport.schema import decode, json_schema, pack
+    from transport.messages import decode, json_schema, pack
 
     tmp, result = run
     assert result["distributed"]["rejected"] == {}
@@ -102,7 +106,8 @@ def test_mcap_has_a_channel_per_key_with_its_schema(run):
         messages = list(reader.iter_messages(log_time_order=False))
     data_topics = {c.topic for c in summary.channels.values() if "/alive/" not in c.topic}
     expected = set(protocol.concrete_keys(ROBOT, N_MODULES)) - {f"snake/{ROBOT}/module/{i}/neighbor"
-                                                                 for i in range(N_MODULES)}
+                                                                 for i in range(N_MODULES)} - {
+        f"snake/{ROBOT}/head/cpg"}  # a shape-based head: no CPG feedback, no neighbour phases
     assert data_topics == expected
     assert len(data_topics) == len([c for c in summary.channels.values() if "/alive/" not in c.topic])
     for ch in summary.channels.values():
@@ -233,12 +238,24 @@ def test_replay_into_the_head_alone_reproduces_its_broadcasts(run, tmp_path):
         procs.append(p)
         return p
 
+    head_log = tmp_path / "head.log"
     try:
         recorder = spawn("record", "--robot", robot, "--out", str(tmp_path / "replayed.mcap"), "--serve-hub",
                          "--hub", hub)
-        head = spawn("head", "--controller", meta["controller"], "--modules", str(N_MODULES), "--mode", "lockstep",
-                     "--rate", repr(meta["rate"]), "--initial-phase", repr(meta["initial_phase"]), "--robot", robot,
-                     "--hub", hub)
+        # --input-timeout 60: on a loaded machine the replay may lag a tick's feedback by more than the
+        # run's 1 s, and a head that went on without it would broadcast something else (not a replay)
+        with open(head_log, "w") as log:
+            head = subprocess.Popen(
+                snake("head", "--controller", meta["controller"], "--modules", str(N_MODULES), "--mode", "lockstep",
+                      "--rate", repr(meta["rate"]), "--initial-phase", repr(meta["initial_phase"]), "--robot", robot,
+                      "--hub", hub, "--input-timeout", "60"),
+                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=log, text=True, start_new_session=True, env=env)
+        procs.append(head)
+        up = time.monotonic() + 120
+        while time.monotonic() < up and " up: " not in head_log.read_text() and head.poll() is None:
+            time.sleep(0.1)
+        assert " up: " in head_log.read_text(), head_log.read_text()[-2000:]
+        time.sleep(1.0)  # its subscriptions reach the hub's other peers after its token (loaded: slowly)
         replay = spawn("replay", str(tmp / "run.mcap"), "--robot", robot, "--only", "world/clock",
                        "--only", "module/*/feedback", "--follow-head", "--hub", hub)
         code, out, err = finish(replay, 150)
@@ -250,13 +267,20 @@ def test_replay_into_the_head_alone_reproduces_its_broadcasts(run, tmp_path):
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGTERM)
         for p in procs[1:]:
-            finish(p, 20)
+            if p.stdout is not None:
+                finish(p, 20)
+            else:
+                p.wait(20)
         if procs and procs[0].poll() is None:
             os.killpg(procs[0].pid, signal.SIGTERM)
         code, _, err = finish(procs[0], 20)
         assert code == 0, err[-2000:]
     original, replayed = shape_by_tick(tmp / "run.mcap"), shape_by_tick(tmp_path / "replayed.mcap")
-    assert sorted(replayed) == sorted(original)
+    # the head made every tick (head_tick above); the second recorder may drop a copy under load
+    # (congestion DROP), but never has a tick the run had not, and misses few
+    assert set(replayed) <= set(original), sorted(set(replayed) - set(original))[:5]
+    missing = sorted(set(original) - set(replayed))
+    assert len(missing) <= len(original) // 10, f"{len(missing)} broadcasts not recorded, from tick {missing[0]}"
     # The head is deterministic given its inputs: compare every broadcast made from a complete
     # recorded tick (all once the recorder lost nothing, the usual case; a copy dropped by a
     # publisher under heavy load ends the comparable part at that tick).
@@ -265,7 +289,9 @@ def test_replay_into_the_head_alone_reproduces_its_broadcasts(run, tmp_path):
     upto = incomplete[0] + 1 if incomplete else len(original)
     if upto < COMPARED_TICKS:
         pytest.skip(f"the recording lacks feedback of tick {upto - 1}: nothing to compare")
-    differ = [k for k in range(upto) if original[k] != replayed[k]]
+    compared = [k for k in range(upto) if k in replayed]
+    assert len(compared) >= COMPARED_TICKS
+    differ = [k for k in compared if original[k] != replayed[k]]
     assert not differ, f"ticks {differ[:5]} differ, e.g. {original[differ[0]]} vs {replayed[differ[0]]}"
     assert original[len(original) - 1]["amplitude"] != original[0]["amplitude"]  # it did comply: not trivial
 

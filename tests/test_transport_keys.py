@@ -100,8 +100,8 @@ def test_foreign_robot_rejected_by_parse():
 def test_protocol_table_covers_every_stream():
     assert {s.name for s in protocol.STREAMS} == set(keys.STREAMS)
     ks = protocol.concrete_keys("sea", 2)
-    assert len(ks) == len(set(ks)) == 4 + 3 * 2
+    assert len(ks) == len(set(ks)) == 5 + 3 * 2
     for k in ks:
-        assert protocol.message_for_key(k).SCHEMA.name
+        assert protocol.message_for_key(k).__struct_config__.tag
     with pytest.raises(BadKey):
         protocol.message_for_key(keys.alive("sea", "module", 0))

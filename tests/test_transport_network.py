@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from transport import keys, schema, session as ts
+from transport import keys, rejections as schema, session as ts
 from transport.liveliness import LivelinessWatcher
 from transport.messages import ModuleFeedback, ShapeState
 from transport.testing import kill_group, read_line, spawn_python, wait_for
@@ -23,7 +23,7 @@ CHILD = r'''
 import argparse, sys, time
 from transport import keys, liveliness, session as ts
 from transport.messages import ModuleFeedback, ShapeState
-from transport.schema import encode, pack, to_wire
+from transport.messages import INCARNATION, encode, pack, to_wire
 
 p = ts.add_config_arguments(argparse.ArgumentParser())
 p.add_argument("--job", required=True)
@@ -33,7 +33,7 @@ end = time.monotonic() + 30.0  # never outlive a crashed test by long
 
 
 def feedback(index, seq, robot=robot):
-    return ModuleFeedback(robot=robot, index=index, stamp=time.monotonic(), seq=seq, tick=0, t=0.1,
+    return ModuleFeedback(robot=robot, inc=INCARNATION, index=index, stamp=time.monotonic(), seq=seq, tick=0, t=0.1,
                           output_angle=0.2, motor_angle=0.25, torque=-0.5, setpoint=0.2, status="ok",
                           shape_seq=1, shape_epoch=1, loop_rate_hz=200.0)
 
@@ -66,12 +66,11 @@ with ts.open_session(ts.config_from_args(args)) as s:
         while time.monotonic() < end:
             seq += 1
             pub.put(encode(ShapeState(
-                robot=robot, sender="h", epoch=1, stamp=time.monotonic(), seq=seq, tick=0, t=seq * 0.002,
+                robot=robot, sender="h", inc=INCARNATION, epoch=1, stamp=time.monotonic(), seq=seq, tick=0, t=seq * 0.002,
                 basis="halfwave", steepness=40.0, gaussian_width=0.5, temporal_phase=0.1 * seq,
                 phase_rate=3.0, phase_deviation=0.0, phase_deviation_rate=0.0, offset=0.0,
                 offset_rate=0.0, first_index=0, edges=(0.0, 0.5), omega_s=(9.4,), amplitude=(0.7,),
-                omega_s_rate=(0.0,), amplitude_rate=(0.0,), cpg_offset=0.0, cpg_offset_rate=0.0,
-                mean_signed_torque=0.0)))
+                omega_s_rate=(0.0,), amplitude_rate=(0.0,))))
             time.sleep(0.002)
     elif args.job == "hub":
         print("ready", flush=True)

@@ -1,15 +1,15 @@
 """PROTOCOL.md says what the code does: generated field tables, every stream, every reason."""
 from pathlib import Path
 
-from transport import keys, protocol, schema
-from transport.messages import MESSAGES
+from transport import keys, protocol, rejections
+from transport.messages import MESSAGES, markdown_table
 
 DOC = (Path(__file__).resolve().parents[1] / "transport" / "PROTOCOL.md").read_text()
 
 
 def test_field_tables_match_the_declarations():
     for cls in MESSAGES:
-        assert schema.markdown_table(cls) in DOC, f"regenerate the {cls.__name__} table in PROTOCOL.md"
+        assert markdown_table(cls) in DOC, f"regenerate the {cls.__name__} table in PROTOCOL.md"
 
 
 def test_every_stream_key_and_message_documented():
@@ -25,5 +25,5 @@ def test_every_stream_key_and_message_documented():
 
 
 def test_every_reason_documented():
-    for reason in schema.REASONS:
+    for reason in rejections.REASONS:
         assert f"`{reason}`" in DOC, reason

@@ -3,12 +3,11 @@ import math
 
 import pytest
 
-from transport import keys, schema
+from transport import keys, rejections as schema
 from transport.liveliness import alive_ids, alive_modules, apply_event
-from transport.messages import ModuleFeedback, ShapeState
-from transport.schema import encode, pack, to_wire
+from transport.messages import ModuleFeedback, ShapeState, encode, pack, to_wire
 from transport.session import Decoder, RawSample
-from transport.staleness import SequenceGate, Staleness
+from transport.staleness import GATE_QUIET, DelayBaseline, NewerGate, Staleness
 
 
 def test_no_data_is_stale_with_infinite_age():
@@ -50,13 +49,103 @@ def test_staleness_is_immutable_and_validated():
             Staleness(timeout=bad)
 
 
-def test_sequence_gate_drops_replays_and_forgets_after_silence():
-    g = SequenceGate(reset_after=0.5)
-    assert g.accepts(10, 0.0)
-    g = g.accept(10, 0.0)
-    assert not g.accepts(10, 0.1) and not g.accepts(3, 0.1) and g.accepts(11, 0.1)
-    assert g.accepts(0, 0.6)  # restarted sender, after silence
-    assert g.reset().accepts(0, 0.1)
+A, B = 0xA, 0xB  # two incarnations of one sender
+
+
+def test_gate_newer_within_one_incarnation_only():
+    g = NewerGate(quiet=0.25)
+    assert g.accepts(A, 10, 0.0)
+    g = g.accept(A, 10, 0.0)
+    assert not g.accepts(A, 10, 0.1) and not g.accepts(A, 3, 0.1) and g.accepts(A, 11, 0.1)
+    assert not g.accepts(B, 11, 0.1) and not g.accepts(B, 0, 0.1)  # another incarnation while A streams
+    assert g.is_duplicate(A, 10) and not g.is_duplicate(B, 10)
+    assert g.reset().accepts(B, 0, 0.1)
+
+
+def drive(g, stream, now):
+    """Feed (inc, value) at ``now``; returns the new gate and whether it was accepted."""
+    inc, value = stream
+    if g.accepts(inc, value, now):
+        return g.accept(inc, value, now), True
+    return g.refuse(), False
+
+
+def test_gate_an_extreme_value_holds_it_at_most_quiet_against_the_steady_stream():
+    g, _ = drive(NewerGate(), (A, 100), 0.0)
+    g, ok = drive(g, (A, 2**64 - 1), 0.001)  # one forged message with the real incarnation
+    assert ok
+    first_back = None
+    for k in range(1, 200):  # the real stream at 200 Hz, seq 101, 102, ...
+        now = 0.001 + k * 0.005
+        g, ok = drive(g, (A, 100 + k), now)
+        if ok and first_back is None:
+            first_back = now
+        if first_back is not None:
+            assert ok, now  # once back, it stays back
+    assert first_back is not None and first_back - 0.001 <= GATE_QUIET + 0.005
+    assert g.refused > 0
+
+
+def test_gate_a_restarted_sender_is_followed_within_half_a_second():
+    g = NewerGate()
+    now = 0.0
+    for k in range(50):
+        now = k * 0.005
+        g, ok = drive(g, (A, 1000 + k), now)
+        assert ok
+    died = now
+    for k in range(200):  # restarted 10 ms later: new incarnation, seq from 0
+        now = died + 0.01 + k * 0.005
+        g, ok = drive(g, (B, k), now)
+        if ok:
+            break
+    assert ok and now - died <= 0.5 and g.inc == B
+    g, ok = drive(g, (A, 1100), now + 0.005)  # the old incarnation's late sample: refused
+    assert not ok
+
+
+def test_gate_a_burst_of_foreign_incarnations_never_takes_a_live_stream():
+    g = NewerGate()
+    for k in range(400):
+        now = k * 0.0025
+        if k % 2:
+            g, ok = drive(g, (1000 + k, 2**64 - 1), now)  # a new random incarnation every message
+            assert not ok or k == 1
+        else:
+            g, ok = drive(g, (A, k), now)
+            assert ok
+    assert g.inc == A
+
+
+def test_gate_resync_skips_an_exact_duplicate():
+    g = NewerGate(quiet=0.25).accept(A, 7, 0.0)
+    assert not g.accepts(A, 7, 1.0)  # lockstep: the world resending tick 7 after a long wait
+    assert g.accepts(A, 3, 1.0)  # anything else re-syncs after the quiet time
+
+
+def test_delay_baseline_ignores_one_stamp_far_in_the_future():
+    b = DelayBaseline()
+    now = 0.0
+    for k in range(100):
+        now = k * 0.005
+        b = b.seen(now + 50.0 - 0.0005, now)  # sender clock 50 s ahead, 0.5 ms delay
+    b = b.seen(1e9, now + 0.001)  # forged stamp
+    assert b.excess(1e9, now + 0.001) == 0.0  # the forged one is not "late"
+    for k in range(1, 200):
+        t = now + 0.001 + k * 0.005
+        stamp = t + 50.0 - 0.0005
+        b = b.seen(stamp, t)
+        assert b.excess(stamp, t) < 0.001, t  # the real ones never look late
+
+
+def test_delay_baseline_adopts_a_confirmed_lower_delay():
+    b = DelayBaseline(confirm=0.25).seen(0.0, 2.0)  # the first message came 2 s late (a backlog)
+    t = 2.0
+    for k in range(1, 100):
+        t = 2.0 + k * 0.005
+        b = b.seen(t - 0.001, t)
+    assert b.baseline == pytest.approx(0.001, abs=1e-9)  # adopted after 0.25 s of agreeing samples
+    assert b.excess(t - 0.001, t) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_presence_table():
@@ -71,8 +160,8 @@ def test_presence_table():
     assert alive_modules(t2) == (1, 3)  # inputs untouched
 
 
-def fb(index=3, seq=1, robot="sea"):
-    return ModuleFeedback(robot=robot, index=index, stamp=1.0, seq=seq, tick=0, t=0.5, output_angle=0.2,
+def fb(index=3, seq=1, robot="sea", inc=A):
+    return ModuleFeedback(robot=robot, inc=inc, index=index, stamp=1.0, seq=seq, tick=0, t=0.5, output_angle=0.2,
                           motor_angle=0.25, torque=0.4, setpoint=0.21, status="ok", shape_seq=6,
                           shape_epoch=1, loop_rate_hz=200.0)
 
@@ -91,7 +180,8 @@ def test_decoder_accepts_valid_and_counts_each_reason():
         (RawSample(keys.module_command("sea", 3), encode(fb())), schema.KEY_MISMATCH),
         (RawSample("snake/sea/module/x/feedback", encode(fb())), schema.KEY_MISMATCH),
         (RawSample(KEY3, b"", oversize=10**6), schema.OVERSIZED),
-        (RawSample(KEY3, pack({**to_wire(fb(seq=9)), "_v": 99})), schema.WRONG_VERSION),
+        (RawSample(KEY3, pack({**to_wire(fb(seq=9)), "_msg": "ModuleFeedback/99"})), schema.WRONG_VERSION),
+        (RawSample(KEY3, encode(fb(seq=10, inc=B))), schema.REPLAYED),  # another incarnation while A streams
         (RawSample(KEY3, encode(fb())[:5]), schema.TRUNCATED),
     ]
     for raw, reason in cases:
@@ -109,18 +199,36 @@ def test_decoder_by_key_type_and_restart():
     assert d.decode(RawSample(KEY3, encode(fb(seq=0))), 0.1) is None  # replay while alive
     d.forget(KEY3)  # its liveliness token came back: a restarted process
     assert d.decode(RawSample(KEY3, encode(fb(seq=0))), 0.2) is not None
-    assert d.decode(RawSample(KEY3, encode(fb(seq=0))), 1.0) is not None  # silent > 0.5 s
+    assert d.decode(RawSample(KEY3, encode(fb(seq=0, inc=B))), 1.0) is not None  # silent > GATE_QUIET
+
+
+def test_decoder_refuses_extreme_seq_for_at_most_the_quiet_time_and_counts_it():
+    d = Decoder("sea", ModuleFeedback)
+    key4 = keys.module_command("sea", 4)
+    d = Decoder("sea", ModuleFeedback)
+    assert d.decode(RawSample(KEY3, encode(fb(seq=1))), 0.0) is not None
+    assert d.decode(RawSample(KEY3, encode(fb(seq=2**64 - 1, inc=0xF0))), 0.001) is None  # foreign: refused
+    assert d.decode(RawSample(KEY3, encode(fb(seq=2**64 - 1))), 0.002) is not None  # forged with A: taken
+    back = None
+    for k in range(2, 200):
+        now = 0.002 + k * 0.005
+        if d.decode(RawSample(KEY3, encode(fb(seq=k))), now) is not None:
+            back = now
+            break
+    assert back is not None and back - 0.002 <= GATE_QUIET + 0.005
+    assert d.counter.counts[(KEY3, schema.REPLAYED)] >= 2 and d.refused_live >= 2
+    assert key4 not in d.counter.by_key()
 
 
 def shape(epoch, seq, sender="h1"):
-    return ShapeState(robot="sea", sender=sender, epoch=epoch, stamp=0.0, seq=seq, tick=0, t=0.0,
+    return ShapeState(robot="sea", sender=sender, inc=hash(sender) & 0xFFFF, epoch=epoch, stamp=0.0, seq=seq, tick=0, t=0.0,
                       basis="joint", steepness=40.0, gaussian_width=0.5, temporal_phase=0.0, phase_rate=0.0,
                       phase_deviation=0.0, phase_deviation_rate=0.0, offset=0.0, offset_rate=0.0,
                       first_index=0, edges=(0.0, 1.0), omega_s=(9.4,), amplitude=(0.7,), omega_s_rate=(0.0,),
-                      amplitude_rate=(0.0,), cpg_offset=0.0, cpg_offset_rate=0.0, mean_signed_torque=0.0)
+                      amplitude_rate=(0.0,))
 
 
-def test_decoder_gates_per_head_and_epoch():
+def test_decoder_gates_per_head():
     d = Decoder("sea", ShapeState)
     key = keys.head_shape("sea")
     assert d.decode(RawSample(key, encode(shape(1, 100))), 0.0) is not None

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import zenoh
 
-from transport.schema import DEFAULT_MAX_BYTES
+from transport.messages import DEFAULT_MAX_BYTES
 from transport.session import RawSample
 
 

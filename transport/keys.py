@@ -8,11 +8,12 @@ elsewhere builds keys with these functions and never types a key string.
 Layout (see PROTOCOL.md for publishers, subscribers, rates and QoS)::
 
     snake/<robot>/head/shape                 head -> modules   ShapeState
+    snake/<robot>/head/cpg                   head -> modules   CpgFeedback (CPG controllers)
     snake/<robot>/head/status                head -> tools     HeadStatus
     snake/<robot>/module/<i>/feedback        module -> head    ModuleFeedback
     snake/<robot>/module/<i>/neighbor        module -> i-1,i+1 NeighborPhase
     snake/<robot>/module/<i>/command         module -> world   MotorCommand
-    snake/<robot>/world/encoders             world -> modules  EncoderFrame
+    snake/<robot>/world/encoders             world -> modules  EncoderReading
     snake/<robot>/world/clock                world -> all      ClockTick
     snake/<robot>/alive/<role>/<id>          liveliness tokens (no payload)
 """
@@ -30,6 +31,7 @@ ROLES = ("head", "standby", "module", "world", "tool")
 
 # Stream names: the last chunk of a data key (also the names PROTOCOL.md uses).
 SHAPE = "shape"
+CPG = "cpg"
 STATUS = "status"
 FEEDBACK = "feedback"
 NEIGHBOR = "neighbor"
@@ -38,7 +40,7 @@ ENCODERS = "encoders"
 CLOCK = "clock"
 ALIVE = "alive"
 
-HEAD_STREAMS = (SHAPE, STATUS)
+HEAD_STREAMS = (SHAPE, CPG, STATUS)
 MODULE_STREAMS = (FEEDBACK, NEIGHBOR, COMMAND)
 WORLD_STREAMS = (ENCODERS, CLOCK)
 STREAMS = HEAD_STREAMS + MODULE_STREAMS + WORLD_STREAMS
@@ -68,6 +70,10 @@ def _base(robot: str) -> str:
 
 def head_shape(robot: str) -> str:
     return f"{_base(robot)}/head/{SHAPE}"
+
+
+def head_cpg(robot: str) -> str:
+    return f"{_base(robot)}/head/{CPG}"
 
 
 def head_status(robot: str) -> str:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 from transport import keys
 from transport.messages import (
-    ClockTick, EncoderReading, HeadStatus, ModuleFeedback, MotorCommand, NeighborPhase, ShapeState,
+    ClockTick, CpgFeedback, EncoderReading, HeadStatus, ModuleFeedback, MotorCommand, NeighborPhase, ShapeState,
 )
 
 CONTROL = "control"  # express, REAL_TIME priority, congestion DROP, latest value only
@@ -32,6 +32,8 @@ class Stream:
 
 STREAMS = (
     Stream(keys.SHAPE, ShapeState, "head (active)", "every module, standby heads, recorder",
+           "control rate (200 Hz realtime; once per tick in lockstep)", CONTROL, False),
+    Stream(keys.CPG, CpgFeedback, "head (active, CPG controllers)", "every active module, standby heads, recorder",
            "control rate (200 Hz realtime; once per tick in lockstep)", CONTROL, False),
     Stream(keys.FEEDBACK, ModuleFeedback, "module i", "head(s), status, recorder",
            "control rate", CONTROL, True),
@@ -80,5 +82,5 @@ def _module_key(name: str, robot: str, index: int) -> str:
 
 
 def _single_key(name: str, robot: str) -> str:
-    return {keys.SHAPE: keys.head_shape, keys.STATUS: keys.head_status,
+    return {keys.SHAPE: keys.head_shape, keys.CPG: keys.head_cpg, keys.STATUS: keys.head_status,
             keys.ENCODERS: keys.world_encoders, keys.CLOCK: keys.world_clock}[name](robot)

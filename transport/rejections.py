@@ -12,6 +12,31 @@ from dataclasses import dataclass, field
 
 LOG = logging.getLogger("transport.rejected")
 
+# -- reasons: every dropped message is counted under exactly one ----------------
+OVERSIZED = "oversized"
+TRUNCATED = "truncated"
+MALFORMED = "malformed"  # not msgpack, trailing bytes, bin/ext, bad UTF-8, a non-string map key
+NOT_A_MAP = "not_a_map"
+WRONG_MESSAGE = "wrong_message"  # "_msg" tag of another (or no) type
+WRONG_VERSION = "wrong_version"  # "_msg" tag of this type at another version
+MISSING_FIELD = "missing_field"
+UNKNOWN_FIELD = "unknown_field"
+WRONG_TYPE = "wrong_type"
+WRONG_LENGTH = "wrong_length"
+NOT_FINITE = "not_finite"
+OUT_OF_RANGE = "out_of_range"
+BAD_CHOICE = "bad_choice"  # a string outside its choices or pattern
+INCONSISTENT = "inconsistent"  # cross-field rule (lengths agree, edges sorted)
+WRONG_ROBOT = "wrong_robot"
+KEY_MISMATCH = "key_mismatch"  # message's index differs from the key's, or foreign key
+REPLAYED = "replayed"  # not newer within the followed incarnation, or another incarnation while it streams
+
+REASONS = (
+    OVERSIZED, TRUNCATED, MALFORMED, NOT_A_MAP, WRONG_MESSAGE, WRONG_VERSION,
+    MISSING_FIELD, UNKNOWN_FIELD, WRONG_TYPE, WRONG_LENGTH, NOT_FINITE,
+    OUT_OF_RANGE, BAD_CHOICE, INCONSISTENT, WRONG_ROBOT, KEY_MISMATCH, REPLAYED,
+)
+
 
 @dataclass
 class RejectionCounter:

@@ -29,10 +29,9 @@ from transport.config import (  # re-exported: the one factory lives here for ca
     config_from_args, free_tcp_endpoint, summary,
 )
 from transport.rejections import RejectionCounter
-from transport.schema import (
-    DEFAULT_MAX_BYTES, KEY_MISMATCH, OVERSIZED, REPLAYED, WRONG_ROBOT, MessageError, decode,
-)
-from transport.staleness import SequenceGate
+from transport.messages import DEFAULT_MAX_BYTES, MessageError, decode
+from transport.rejections import KEY_MISMATCH, OVERSIZED, REPLAYED, WRONG_ROBOT
+from transport.staleness import GATE_QUIET, NewerGate
 
 ENCODING = "application/msgpack"
 _MAX_GATES = 4096
@@ -179,7 +178,10 @@ class Decoder:
     On top of the schema checks: the key must be this robot's and carry
     ``message`` (or any type, chosen from the key, if ``message`` is None);
     the message's ``robot`` must match and its ``index`` equal the key's; with
-    ``check_replay``, ``seq`` must increase per sender (see SequenceGate).
+    ``check_replay``, one :class:`~transport.staleness.NewerGate` per key follows one
+    incarnation of its sender and its ``seq`` must increase within it; a refusal counts as
+    ``replayed`` (logged at most once per key per 5 s, and in ``counter``), and ``refused_live``
+    counts those of a key whose followed stream is live.
     """
 
     robot: str
@@ -187,7 +189,8 @@ class Decoder:
     counter: RejectionCounter = field(default_factory=RejectionCounter)
     max_bytes: int = DEFAULT_MAX_BYTES
     check_replay: bool = True
-    replay_reset_after: float = 0.5
+    replay_reset_after: float = GATE_QUIET
+    refused_live: int = 0
     _gates: dict = field(default_factory=dict)
     _keys: dict = field(default_factory=dict)
 
@@ -242,18 +245,24 @@ class Decoder:
         return msg
 
     def _check_sequence(self, key: str, msg: Any, now: float) -> None:
-        sender = (key, getattr(msg, "sender", None), getattr(msg, "epoch", None))
-        gate = self._gates.get(sender) or SequenceGate(self.replay_reset_after)
-        if not gate.accepts(msg.seq, now):
-            raise MessageError(REPLAYED, f"seq {msg.seq} <= {gate.last_seq}")
-        if sender not in self._gates and len(self._gates) >= _MAX_GATES:
+        # One gate per key and head sender id (two heads share the shape key; epochs are judged by
+        # the receiver), so an invented sender id costs a gate, never a lock-out of the real one.
+        stream = (key, getattr(msg, "sender", None))
+        gate = self._gates.get(stream) or NewerGate(self.replay_reset_after)
+        if not gate.accepts(msg.inc, msg.seq, now):
+            self._gates[stream] = gate.refuse()
+            self.refused_live += 1
+            if msg.inc != gate.inc:
+                raise MessageError(REPLAYED, f"incarnation {msg.inc:#x} while {gate.inc:#x} streams")
+            raise MessageError(REPLAYED, f"seq {msg.seq} <= {gate.last}")
+        if stream not in self._gates and len(self._gates) >= _MAX_GATES:
             self._gates.clear()  # a flood of invented senders must not grow memory
-        self._gates[sender] = gate.accept(msg.seq, now)
+        self._gates[stream] = gate.accept(msg.inc, msg.seq, now)
 
     def forget(self, key: str) -> None:
         """Drop the sequence history of a key's senders (e.g. its process restarted)."""
-        for sender in [s for s in self._gates if s[0] == key]:
-            del self._gates[sender]
+        for stream in [s for s in self._gates if s[0] == key]:
+            del self._gates[stream]
 
 
 class Decoded:

@@ -55,32 +55,55 @@ class Staleness:
         return not self.is_stale(now)
 
 
-@dataclass(frozen=True)
-class SequenceGate:
-    """Accept a sender's messages only if ``seq`` increases (drops replays and reordering).
+#: s: a gate that accepted nothing for this long takes the next message, whatever it is (re-sync).
+GATE_QUIET = 0.25
 
-    A sender that restarts begins again at seq 0; its old high-water mark is
-    forgotten after ``reset_after`` seconds of silence (or on :meth:`reset`,
-    e.g. when its liveliness token reappears), so a restarted module rejoins.
+
+@dataclass(frozen=True)
+class NewerGate:
+    """Accept a stream's messages only if newer (``seq``, ``tick``) within the followed incarnation.
+
+    Rules, ``now`` the receiver's clock:
+
+    1. the first message is accepted and its incarnation ``inc`` followed;
+    2. within the followed incarnation, a value is accepted only if greater than the last accepted;
+    3. a message of another incarnation, or not newer, is refused while the followed one streams;
+    4. once nothing was accepted for ``quiet`` s, the next message that is not an exact duplicate
+       of the last accepted (same incarnation and value) is accepted and followed: a restarted
+       sender (new incarnation, seq from 0) rejoins, and an extreme value (seq or tick 2^64-1, from
+       anyone) holds the gate at most ``quiet`` s against the steady stream it pushed aside.
+
+    ``refused`` counts rule-3 refusals (callers also count them as ``replayed``).
     """
 
-    reset_after: float = 0.5
-    last_seq: int | None = None
+    quiet: float = GATE_QUIET
+    inc: int | None = None
+    last: int | None = None
     last_time: float | None = None
+    refused: int = 0
 
-    def accepts(self, seq: int, now: float) -> bool:
-        if self.last_seq is None or self.last_time is None:
+    def accepts(self, inc: int, value: int, now: float) -> bool:
+        if self.last is None or self.last_time is None:
             return True
-        if now - self.last_time > self.reset_after:
+        if inc == self.inc and value > self.last:
             return True
-        return seq > self.last_seq
+        if now - self.last_time >= self.quiet:
+            return not (inc == self.inc and value == self.last)
+        return False
 
-    def accept(self, seq: int, now: float) -> "SequenceGate":
-        """The gate after accepting ``seq`` at ``now`` (call only if :meth:`accepts`)."""
-        return replace(self, last_seq=seq, last_time=now)
+    def is_duplicate(self, inc: int, value: int) -> bool:
+        """The last accepted value again (a resend of the same tick): not a refusal."""
+        return inc == self.inc and value == self.last
 
-    def reset(self) -> "SequenceGate":
-        return replace(self, last_seq=None, last_time=None)
+    def accept(self, inc: int, value: int, now: float) -> "NewerGate":
+        """The gate after accepting ``value`` of ``inc`` at ``now`` (call only if :meth:`accepts`)."""
+        return replace(self, inc=inc, last=value, last_time=now)
+
+    def refuse(self) -> "NewerGate":
+        return replace(self, refused=self.refused + 1)
+
+    def reset(self) -> "NewerGate":
+        return replace(self, inc=None, last=None, last_time=None)
 
 
 @dataclass(frozen=True)
@@ -96,20 +119,40 @@ class DelayBaseline:
     message look late. ``excess`` is how much later than that baseline a
     message came; ``effective_arrival`` is when it would have arrived on time,
     so ``now - effective_arrival`` is the input's true age. Pure: ``now`` is an
-    argument. One baseline per sender (a standby head has another clock).
+    argument. One baseline per sender and incarnation (a standby head, or a
+    restarted process, has another clock).
     """
 
     drift: float = 1e-4
+    #: s: the baseline drops at once by at most this; a larger drop must be confirmed
+    max_step: float = 0.02
+    #: s: how long samples must agree (within max_step) on a larger drop before it is adopted
+    confirm: float = 0.25
     baseline: float | None = None
     updated: float | None = None
+    pending: float | None = None  # a much lower sample, waiting for confirmation
+    pending_since: float | None = None
 
     def seen(self, stamp: float, now: float) -> "DelayBaseline":
+        """The baseline after a message stamped ``stamp`` arrived at ``now``.
+
+        A stamp far in the future (a forged or foreign message, stamp 1e9) would lower the
+        baseline by as much and make every later message look that late; so a drop larger than
+        ``max_step`` is adopted only once samples have agreed on it for ``confirm`` s (a sender
+        whose first messages came late). Such a message itself counts as on time (excess 0).
+        """
         sample = now - stamp
         if self.baseline is None:
             return replace(self, baseline=sample, updated=now)
         elapsed = 0.0 if self.updated is None else max(0.0, now - self.updated)
         allowed = self.baseline + self.drift * elapsed
-        return replace(self, baseline=min(sample, allowed), updated=now)
+        if sample >= allowed - self.max_step:
+            return replace(self, baseline=min(sample, allowed), updated=now)
+        if self.pending is not None and self.pending_since is not None and abs(sample - self.pending) <= self.max_step:
+            if now - self.pending_since >= self.confirm:
+                return replace(self, baseline=sample, updated=now, pending=None, pending_since=None)
+            return replace(self, baseline=allowed, updated=now, pending=min(sample, self.pending))
+        return replace(self, baseline=allowed, updated=now, pending=sample, pending_since=now)
 
     def excess(self, stamp: float, now: float) -> float:
         """Seconds later than the baseline (0 on time; call after :meth:`seen`)."""

@@ -767,6 +767,15 @@ def main(argv: list[str] | None = None) -> int:
                                         indent=1, default=str))
     if interrupted:
         return 130
+    for r in rows:  # one line per failed run or crashed process, naming it and its exit status
+        if r.get("error"):
+            print(f"snake faults: error: {r['scenario']} seed {r.get('seed')}: {r['error']}", file=sys.stderr)
+        for c in r.get("crashes") or []:
+            print(f"snake faults: error: {r['scenario']} seed {r.get('seed')}: {c['name']} exited {c.get('code')}"
+                  f"{' with a traceback' if c.get('why') == 'traceback' else ''}", file=sys.stderr)
+        if r.get("within_limits") is False:
+            print(f"snake faults: error: {r['scenario']} seed {r.get('seed')}: a joint command went past the limit",
+                  file=sys.stderr)
     return 0 if all(not r.get("error") and not r["crashes"] and r.get("within_limits") is not False
                     for r in rows) else 1
 

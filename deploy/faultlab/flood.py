@@ -37,13 +37,13 @@ def garbage(kind: str, key: str, robot: str, captured: dict) -> bytes | None:
         return b"\x00" * 20000
     cls = protocol.message_for_key(key)
     if kind == "wrong_version":
-        return msgpack.packb({"_msg": cls.__name__, "_v": 99})
+        return msgpack.packb({"_msg": f"{cls.__name__}/99"})
     if kind == "wrong_message":
-        return msgpack.packb({"_msg": "Nope", "_v": 1})
+        return msgpack.packb({"_msg": "Nope/1"})
     if kind == "wrong_robot":
         real = captured.get(key)
         if real is None:
-            return msgpack.packb({"_msg": cls.__name__, "_v": 1, "robot": "intruder"})
+            return msgpack.packb({"_msg": f"{cls.__name__}/1", "robot": "intruder"})
         data = msgpack.unpackb(real)
         data["robot"] = "intruder"
         return msgpack.packb(data)
@@ -51,7 +51,7 @@ def garbage(kind: str, key: str, robot: str, captured: dict) -> bytes | None:
         if "command" not in key:
             return None
         index = keys.parse(key, robot).index
-        return msgpack.packb({"_msg": "MotorCommand", "_v": 1, "robot": robot, "index": index, "stamp": time.monotonic(),
+        return msgpack.packb({"_msg": "MotorCommand/1", "robot": robot, "inc": 1, "index": index, "stamp": time.monotonic(),
                               "seq": 2**40, "tick": 0, "t": 0.0, "motor_angle": 3.0, "mode": "position"})
     if kind == "replayed":
         return captured.get(key)

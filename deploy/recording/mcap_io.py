@@ -4,7 +4,7 @@ Layout of a recording:
 
 - one channel per key (topic = the Zenoh key, e.g. ``snake/sea/module/3/feedback``);
 - one schema per message type, encoding ``jsonschema``, name = the type (``ModuleFeedback``),
-  data = ``transport.schema.json_schema(Cls)``;
+  data = ``transport.messages.json_schema(Cls)`` (from the Struct declaration);
 - messages re-encoded from msgpack to JSON (message encoding ``json``), so Foxglove and
   the ``mcap`` CLI show the fields without a plugin. JSON of a float64 is its ``repr``,
   so the JSON -> msgpack round trip gives back the very bytes that were sent
@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from transport import keys, protocol
-from transport.schema import json_schema, pack, schema_of
+from transport.messages import json_schema, pack, type_name
 
 PROFILE = "snake-shape-control"
 LIVELINESS_SCHEMA = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "Liveliness",
@@ -101,7 +101,7 @@ class McapLog:
 
     def add(self, key: str, payload: bytes, log_ns: int) -> None:
         """One sample of a data key: JSON on the key's channel, or raw msgpack if it is not a message."""
-        from transport.schema import MessageError, unpack
+        from transport.messages import MessageError, unpack
 
         try:
             cls = protocol.message_for_key(key)
@@ -119,7 +119,7 @@ class McapLog:
                 stamp = 0.0
             if type(seq) is not int or seq < 0:
                 seq = 0
-            cid = self._channel(key, JSON_ENCODING, self._schema(schema_of(cls).name, json_schema(cls)))
+            cid = self._channel(key, JSON_ENCODING, self._schema(type_name(cls), json_schema(cls)))
             last = self.last_seq.get(key)
             if last is not None and seq > last + 1:
                 self.gaps += seq - last - 1

@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     from deploy.recording.mcap_io import JSON_ENCODING, iter_recording
     from transport import keys, protocol
     from transport.runtime import StopFlag, setup_logging
-    from transport.schema import pack
+    from transport.messages import pack
     from transport.session import ENCODING, ConfigError, config_from_args, open_session
 
     args = parser().parse_args(argv)
@@ -184,7 +184,7 @@ def by_tick(records: list) -> list:
 
 
 def _tick_of(payload: bytes) -> int:
-    from transport.schema import unpack
+    from transport.messages import unpack
 
     wire = unpack(payload)
     return int(wire["tick"]) if isinstance(wire, dict) and type(wire.get("tick")) is int else -1

@@ -94,9 +94,9 @@ def plain_state(source) -> PlainShapeState:
 
 
 def central_feedback(msg) -> CentralFeedback:
-    """The centralized CPG feedback of a message of basis "cpg"."""
-    if msg.basis != "cpg":
-        raise ValueError(f"a {msg.basis!r} message carries no CPG feedback")
+    """The centralized CPG feedback of a CpgFeedback message."""
+    if not hasattr(msg, "mean_signed_torque"):
+        raise ValueError(f"a {type(msg).__name__} carries no CPG feedback")
     return CentralFeedback(msg.cpg_offset, msg.cpg_offset_rate, msg.mean_signed_torque)
 
 

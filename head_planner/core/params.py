@@ -64,8 +64,9 @@ class ShapeParams:
             raise ValueError(f"unknown compliant parameters {sorted(unknown)}; choose from {COMPLIANT_PARAMETERS}")
         if self.basis == "gaussian" and "omega_s" in self.compliant:
             raise ValueError("the Gaussian basis windows amplitude only (eq. 10); omega_s cannot comply")
-        if not (self.steepness > 0 and self.gaussian_width > 0):
-            raise ValueError("steepness and gaussian_width must be positive")
+        if not (self.steepness > 0 and self.gaussian_width > 0
+                and math.isfinite(self.steepness) and math.isfinite(self.gaussian_width)):
+            raise ValueError("steepness and gaussian_width must be positive and finite")
         lo, hi = self.omega_s_bounds
         if not 0 < lo <= self.wave.omega_s <= hi:
             raise ValueError(f"omega_s bounds {self.omega_s_bounds} must bracket {self.wave.omega_s} and be > 0")
@@ -115,8 +116,9 @@ class CPGParams:
     def __post_init__(self) -> None:
         if self.feedback not in ("central", "decentral", "none"):
             raise ValueError(f"CPG feedback must be central, decentral or none; got {self.feedback!r}")
-        if not (self.coupling > 0 and self.amplitude_rate > 0):
-            raise ValueError("CPG coupling and amplitude_rate must be positive")
+        if not (self.coupling > 0 and self.amplitude_rate > 0
+                and math.isfinite(self.coupling) and math.isfinite(self.amplitude_rate)):
+            raise ValueError("CPG coupling and amplitude_rate must be positive and finite")
         for name in ("offset_feedback_gain", "amplitude_feedback_gain", "initial_phase"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite")

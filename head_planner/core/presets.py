@@ -1,8 +1,16 @@
-"""The named controllers of the paper's comparison and their parameters (no numpy: modules read it)."""
+"""The named controllers of the paper's comparison and their parameters (no numpy: modules read it).
+
+Overrides are checked here, before any process starts: every value must have its
+field's type (a finite number, a string, a list of names, a pair of numbers, a
+nested object of numbers), and the values that reach the head's broadcast must lie
+in the ranges the ShapeState schema accepts (transport/messages.py; the caller hands
+them in, ``check_broadcast_ranges``). A bad one is a ``ValueError`` with a one-line reason.
+"""
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+import math
+from typing import Any, Mapping, Optional
 
 from head_planner.core.admittance import Admittance
 from head_planner.core.params import CPGParams, ShapeParams, WaveParams
@@ -21,32 +29,119 @@ _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
 }
 CONTROLLER_NAMES = tuple(_PRESETS)
 
+#: a wire field's range as its schema declares it: (lo, hi, lo_open), None for unbounded
+WireRange = tuple[Optional[float], Optional[float], bool]
 
-def _coerce(field: dataclasses.Field, value: Any) -> Any:
-    """Turn a JSON-ish override into the field's type (gains, frozensets, tuples, nested wave)."""
+
+def _in_range(value: float, r: WireRange) -> bool:
+    lo, hi, lo_open = r
+    above = lo is None or (value > lo if lo_open else value >= lo)
+    return above and (hi is None or value <= hi)
+
+
+def _range_text(r: WireRange) -> str:
+    lo, hi, lo_open = r
+    return f"{'(' if lo_open or lo is None else '['}{'-inf' if lo is None else f'{lo:g}'}, " \
+           f"{'inf' if hi is None else f'{hi:g}'}]"
+
+
+def _number(value: Any, what: str) -> float:
+    """A finite number (not a bool, a string or null), or ValueError."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{what} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    return float(value)
+
+
+def _numbers_object(cls: type, value: Any, what: str) -> dict[str, float]:
+    """A JSON object of numbers naming only ``cls``'s fields."""
+    if not isinstance(value, dict):
+        raise ValueError(f"{what} must be an object of numbers, got {value!r}")
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(value) - set(names))
+    if unknown:
+        raise ValueError(f"{what} has no field {unknown[0]!r}; it has: {', '.join(names)}")
+    return {k: _number(v, f"{what}.{k}") for k, v in value.items()}
+
+
+def _coerce(field: dataclasses.Field, value: Any, what: str = "") -> Any:
+    """Turn a JSON-ish override into the field's type (gains, frozensets, tuples, nested wave),
+    or raise ValueError saying why it cannot be one."""
+    what = what or field.name
     if field.name.endswith("_gains"):
-        return value if isinstance(value, Admittance) else Admittance(**value)
+        if isinstance(value, Admittance):
+            return value
+        return Admittance(**_numbers_object(Admittance, value, what))
     if field.name == "wave":
-        return value if isinstance(value, WaveParams) else WaveParams(**value)
+        if isinstance(value, WaveParams):
+            return value
+        return WaveParams(**_numbers_object(WaveParams, value, what))
     if field.name == "compliant":
+        if isinstance(value, (str, dict)) or not isinstance(value, (list, tuple, set, frozenset)) \
+                or not all(isinstance(v, str) for v in value):
+            raise ValueError(f"{what} must be a list of parameter names, got {value!r}")
         return frozenset(value)
     if field.name.endswith("_bounds"):
-        return tuple(float(v) for v in value)
-    return value
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise ValueError(f"{what} must be a pair [lo, hi] of numbers, got {value!r}")
+        lo, hi = (_number(v, what) for v in value)
+        if not lo <= hi:
+            raise ValueError(f"{what} must have lo <= hi, got {value!r}")
+        return lo, hi
+    if field.name in ("basis", "feedback"):
+        if not isinstance(value, str):
+            raise ValueError(f"{what} must be a string, got {value!r}")
+        return value
+    return _number(value, what)
 
 
-def controller_params(name: str, overrides: dict | None = None, initial_phase: float = 0.0) -> ShapeParams | CPGParams:
-    """The parameters of a named controller, with validated overrides."""
-    if name not in _PRESETS:
+def check_broadcast_ranges(name: str, params: ShapeParams | CPGParams, ranges: Mapping[str, WireRange]) -> None:
+    """The values a head broadcasts must pass the ShapeState schema: ValueError here if one cannot.
+
+    ``ranges``: ShapeState field -> its wire range (head_planner.process.broadcast_ranges reads
+    them from transport/messages.py; the core imports nothing outside itself).
+    """
+    wave = params.wave
+    checks: list[tuple[str, float, str]] = [("wave.amplitude", wave.amplitude, "amplitude"),
+                                           ("wave.omega_s", wave.omega_s, "omega_s"),
+                                           ("wave.offset", wave.offset, "offset")]
+    if isinstance(params, ShapeParams):
+        checks += [("steepness", params.steepness, "steepness"),
+                   ("gaussian_width", params.gaussian_width, "gaussian_width"),
+                   ("amplitude_bounds", params.amplitude_bounds[1], "amplitude"),
+                   ("omega_s_bounds", params.omega_s_bounds[1], "omega_s")]
+    for label, value, wire in checks:
+        if wire in ranges and not _in_range(value, ranges[wire]):
+            raise ValueError(f"{name}.{label} = {value:g} is outside {_range_text(ranges[wire])}, "
+                             f"the range of ShapeState.{wire}")
+
+
+def controller_params(name: Any, overrides: Any = None, initial_phase: Any = 0.0,
+                      ranges: Mapping[str, WireRange] | None = None) -> ShapeParams | CPGParams:
+    """The parameters of a named controller, with validated overrides (ValueError with a one-line reason);
+    with ``ranges``, also the wire ranges of what a head broadcasts (check_broadcast_ranges)."""
+    if not isinstance(name, str) or name not in _PRESETS:
         raise ValueError(f"unknown controller {name!r}; choose from: {', '.join(CONTROLLER_NAMES)}")
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ValueError(f"overrides must be a JSON object, got {overrides!r}")
     cls, preset = _PRESETS[name]
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    values = dict(preset, initial_phase=float(initial_phase))
+    values = dict(preset, initial_phase=_number(initial_phase, "initial_phase"))
     for key, value in (overrides or {}).items():
         if key not in fields:
             raise ValueError(f"controller {name!r} has no parameter {key!r}; it has: {', '.join(sorted(fields))}")
         try:
-            values[key] = _coerce(fields[key], value)
+            values[key] = _coerce(fields[key], value, f"{name}.{key}")
         except TypeError as err:
             raise ValueError(f"bad value for {name}.{key}: {err}") from None
-    return cls(**values)
+        except ValueError as err:
+            reason = str(err).splitlines()[0]
+            raise ValueError(reason if reason.startswith(f"{name}.") else f"{name}.{key}: {reason}") from None
+    try:
+        params = cls(**values)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"controller {name!r}: {str(err).splitlines()[0]}") from None
+    if ranges is not None:
+        check_broadcast_ranges(name, params, ranges)
+    return params
