@@ -24,8 +24,14 @@ _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}}),
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0}),
     "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"})}),
-    "cpg-central": (CPGParams, {"feedback": "central"}),
-    "cpg-decentral": (CPGParams, {"feedback": "decentral"}),
+    # The CPGs' gains are the best of their `snake bench tune` studies on the paper board
+    # (docs/results.md, "Tuning"); the shape-based studies kept the shipped gains.
+    "cpg-central": (CPGParams, {"feedback": "central", "coupling": 13.81, "offset_feedback_gain": 1.529,
+                                "amplitude_feedback_gain": 0.01624,
+                                "offset_gains": Admittance(mass=0.05476, damping=0.2232, stiffness=0.1197)}),
+    "cpg-decentral": (CPGParams, {"feedback": "decentral", "coupling": 3.488, "offset_feedback_gain": 0.5013,
+                                  "amplitude_feedback_gain": 0.01001,
+                                  "offset_gains": Admittance(mass=0.2047, damping=0.3400, stiffness=0.4024)}),
 }
 CONTROLLER_NAMES = tuple(_PRESETS)
 
