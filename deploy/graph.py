@@ -61,7 +61,7 @@ class RunOptions:
     rate: float = 200.0
     seed: int = 0
     duration: float = 120.0
-    pegs: str | None = "irregular"  # None: the board's
+    pegs: str | None = None  # a peg kind on top of the board; None: the board's
     board: str | None = None  # named peg board (sim_world.boards); None: the world's default
     spacing: float | None = None
     overrides: dict | None = None

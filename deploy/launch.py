@@ -39,7 +39,7 @@ STOPPED_OK = (0, 130, 143)  # exit statuses of a node stopped by SIGTERM (or a s
 STATUS_PERIOD = 0.5  # s
 #: Above this many modules the processes are Zenoh clients of the launcher's router session
 #: (a star) instead of a full peer mesh: 72 peers make ~2,700 links and did not start in
-#: 276 s; as clients they started in 12 s (README, "Benchmarks of the distributed loop").
+#: 276 s; as clients they started in 12 s (docs/benchmarks.md).
 STAR_ABOVE = 24
 WORLD_NICE = -5  # the simulated world's scheduling priority (raise_world_priority)
 
@@ -483,7 +483,7 @@ def add_launch_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser
                     help="named peg board (sim_world.boards; default: the world's)")
     ap.add_argument("--robot", type=_robot_arg, default="sea")
     ap.add_argument("--duration", type=positive, default=120.0, help="time limit, s of simulated time")
-    ap.add_argument("--pegs", choices=PEG_KINDS, default="irregular")
+    ap.add_argument("--pegs", choices=PEG_KINDS, default=None, help="a peg kind on top of the board (default: the board's)")
     ap.add_argument("--spacing", type=positive, default=None, help="peg spacing, m")
     ap.add_argument("--overrides", type=json_object, default=None)
     ap.add_argument("--rate", type=positive, default=200.0, help="control rate, Hz")

@@ -45,7 +45,7 @@ DEFAULT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_
 #: Batches each link may queue for REAL_TIME (control) messages; Zenoh's default is 2. Two
 #: control messages a tick on one link (feedback and command to the recorder) then filled it
 #: whenever the tx thread was starved for a moment, and the next was dropped after 1 ms: 0.15-0.7 %
-#: of them with 12 publishers at 200 Hz on a loaded 2-core machine, none with 16 (README, fix 10).
+#: of them with 12 publishers at 200 Hz on a loaded 2-core machine, none with 16 (docs/design.md, rejected alternatives).
 DEFAULT_REAL_TIME_QUEUE = 16
 #: Bytes per batch (Zenoh: 65535). Our largest message is about 2.3 kB (72 modules' encoders;
 #: larger ones are fragmented), and 8 kB batches keep the deeper queue's memory small.

@@ -91,6 +91,9 @@ class Scenario:
     rate: float = 200.0  # Hz, every process's control rate
     shape_grace: float | None = None  # s a module dead-reckons a late broadcast (None: its default)
     tcp_tuned: bool = True  # the hosts get deploy.tcp_tuning's kernel settings, as `snake deploy` installs
+    #: the peg board (sim_world.boards). The escape targets run on "slick", where the open-loop
+    #: wave glides in one process, so a miss is the distributed system's, not the board's
+    board: str = "paper"
 
 
 def _s(name, doc, *faults, **kw) -> Scenario:
@@ -124,19 +127,19 @@ SCENARIOS = {s.name: s for s in (
        transport="udp"),
     _s("loss-10-udp", "10 % loss over udp/ endpoints (real loss, no retransmission)",
        Fault("loss", 0.0, 1e9, amount=10), transport="udp"),
-    # escape targets: 18 modules, through the pegs, run with --seeds 0-9
-    # 18 modules at 100 Hz: at 200 Hz 20 processes saturate a 2-core machine (README, benchmarks)
+    # escape targets: 18 modules through the slick board, run with --seeds 10000-10009;
+    # at 100 Hz: at 200 Hz 20 processes saturate a 2-core machine (docs/benchmarks.md)
     _s("escape-baseline", "18 modules at 100 Hz, no fault, to escape", modules=18, duration=40.0,
-       stop_on_escape=True, rate=100.0),
+       stop_on_escape=True, rate=100.0, board="slick"),
     _s("escape-module-dead", "18 modules at 100 Hz, module 8 killed at 1 s and left dead",
-       Fault("kill", 1.0, target=8), modules=18, duration=40.0, stop_on_escape=True, rate=100.0),
+       Fault("kill", 1.0, target=8), modules=18, duration=40.0, stop_on_escape=True, rate=100.0, board="slick"),
     _s("escape-loss-10", "18 modules at 100 Hz, 10 % loss on every link", Fault("loss", 0.0, 1e9, amount=10),
-       modules=18, duration=40.0, stop_on_escape=True, rate=100.0),
+       modules=18, duration=40.0, stop_on_escape=True, rate=100.0, board="slick"),
     _s("escape-loss-10-untuned", "escape-loss-10 on hosts without deploy.tcp_tuning (Linux's 200 ms RTO floor)",
-       Fault("loss", 0.0, 1e9, amount=10), modules=18, duration=40.0, stop_on_escape=True, rate=100.0,
+       Fault("loss", 0.0, 1e9, amount=10), modules=18, duration=40.0, stop_on_escape=True, rate=100.0, board="slick",
        tcp_tuned=False),
     _s("escape-loss-10-udp", "escape-loss-10 over udp/ endpoints (a lost packet is not retransmitted)",
-       Fault("loss", 0.0, 1e9, amount=10), modules=18, duration=40.0, stop_on_escape=True, rate=100.0,
+       Fault("loss", 0.0, 1e9, amount=10), modules=18, duration=40.0, stop_on_escape=True, rate=100.0, board="slick",
        transport="udp"),
 )}
 DEFAULT_SET = ("baseline", "module-kill-restart", "module-freeze", "module-partition", "module-head-cut", "loss-10",
@@ -217,7 +220,8 @@ class LabRun:
         common = run_argv(sc.controller, sc.modules, "realtime", sc.rate, phase, None, ROBOT)
         py = [sys.executable, "-m", "snake_cli"]
         if name == "world":
-            argv = py + ["world", *common, "--seed", str(sc.seed), "--duration", repr(sc.duration), "--wait-for-all",
+            argv = py + ["world", *common, "--seed", str(sc.seed), "--board", sc.board,
+                         "--duration", repr(sc.duration), "--wait-for-all",
                          "--startup-timeout", repr(START_TIMEOUT), "--json", str(self.log_dir / "world.json")]
             if not sc.stop_on_escape:
                 argv.append("--no-stop-on-escape")
