@@ -34,7 +34,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "world": ("sim_world.cli:bench_world_main", "real-time factor of one simulated trial, then where the time goes"),
     "fig6": ("sim_world.bench_fig6:fig6_main", "the paper's peg-array comparison (Fig. 6)"),
     "spacing": ("sim_world.bench_fig6:spacing_main", "cycles per metre against peg spacing, per lattice and controller"),
-    "tune": ("sim_world.tune:main", "random search of a controller's gains on the tuning seeds"),
+    "tune": ("sim_world.tune:main", "an Optuna study of a controller's gains on the tuning seeds"),
     "loop": ("deploy.loopbench.bench:loop_main", "the distributed loop's latency, misses, CPU and memory"),
     "scale": ("deploy.loopbench.bench:scale_main", "more module processes: the loop's rates and lockstep throughput"),
     "messages": ("transport.bench:main", "strict decode and encode of every message type against a bare msgpack unpackb"),

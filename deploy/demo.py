@@ -61,16 +61,27 @@ class ProgressPrinter:
 
 def demo_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="snake demo", description=__doc__.splitlines()[0])
-    ap.add_argument("--seed", type=int, default=DEMO_SEED)
+    from sim_world.cli import seed_arg
+
+    ap.add_argument("--seed", type=seed_arg, default=DEMO_SEED)
     ap.add_argument("--controller", default="amp-wave-phase")
     ap.add_argument("--duration", type=float, default=DEMO_LIMIT, help="sim-time limit, s (stops on escape)")
     ap.add_argument("--out", type=Path, default=Path("out"))
     args = ap.parse_args(argv)
     from sim_world.trial import start_phase
 
+    from deploy.launch import check_options
+
+    if not args.duration > 0:
+        ap.error(f"--duration must be positive, got {args.duration}")
     phase = start_phase(args.seed)
     options = RunOptions(controller=args.controller, seed=args.seed, duration=args.duration, initial_phase=phase,
                          robot="demo")
+    try:
+        check_options(options)
+    except ValueError as err:
+        print(f"snake demo: error: {err}", file=sys.stderr)
+        return 2
     stem = args.out / f"demo_{args.controller}_{args.seed}"
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"snake demo: {args.controller}, seed {args.seed}, irregular pegs, lockstep, 18 module processes "

@@ -344,7 +344,7 @@ def better_cpg(rows: list[dict]) -> str | None:
 
 
 def targets(results: list[dict], seed: int = BOOTSTRAP_SEED) -> list[dict]:
-    """The comparisons of docs/results.md, each with its checks and whether all hold at 95 %.
+    """The comparisons of docs/results.md, each with its checks and whether all hold.
 
     A rate target holds when the measured rate reaches its threshold (its Wilson interval
     shown, and whether that clears it too); a ratio target when the upper end of the
@@ -498,8 +498,10 @@ def fig6_main(argv: list[str] | None = None) -> int:
     controllers = _check(parser, args)
     try:
         peg_set, world_set = parse_settings(args.set)
+        board_config(controllers[0], args.seeds, args.duration, args.board, peg_set or None, None, world_set or None)
     except ValueError as err:
         parser.error(str(err))
+    label = " ".join([args.board, *(f"+ {item}" for item in args.set or [])])
     if args.trials < 1:
         parser.error("--trials must be >= 1")
     if args.seeds < EVALUATION_SEED:
@@ -517,15 +519,15 @@ def fig6_main(argv: list[str] | None = None) -> int:
     found = targets(results)
     args.out.mkdir(parents=True, exist_ok=True)
     command = fig6_command(args, controllers)
-    table = markdown_table(rows, floor, seeds, args.board) + "\n" + targets_table(found)
+    table = markdown_table(rows, floor, seeds, label) + "\n" + targets_table(found)
     (args.out / "table.md").write_text(f"`{command}`\n\n{table}\nWall time: {wall:.0f} s on {args.jobs} workers.\n")
     (args.out / "table.json").write_text(json.dumps(
-        {"command": command, "board": args.board, "seeds": seeds, "duration": args.duration,
+        {"command": command, "board": args.board, "settings": args.set or [], "seeds": seeds, "duration": args.duration,
          "slip_free_cycles_per_meter": floor, "wall_time_s": wall, "rows": rows, "targets": found,
          "trials": [{k: v for k, v in r.items() if k != "pegs_xy"} for r in results]}, indent=1))
     from sim_world.bench_plots import plot_best_controller, plot_fig6_bars, plot_trajectories
 
-    plot_fig6_bars(rows, floor, args.out / "fig6.png", args.board)
+    plot_fig6_bars(rows, floor, args.out / "fig6.png", label)
     plot_trajectories(results, controllers, args.out / "trajectories.png")
     best = best_compliant(rows)
     plot_best_controller(board_config(best, seeds[0], args.duration, args.board, peg_set or None, None,

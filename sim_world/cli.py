@@ -101,26 +101,6 @@ def run_inprocess(args: argparse.Namespace) -> int:
     return 0
 
 
-def demo_main(argv: list[str]) -> int:
-    """`snake demo`: one seeded irregular-peg trial of amp-wave-phase, summary and plot path."""
-    parser = argparse.ArgumentParser(prog="snake demo", description="One seeded trial among irregular pegs.")
-    parser.add_argument("--seed", type=int, default=10000)
-    parser.add_argument("--controller", default="amp-wave-phase")
-    parser.add_argument("--out", type=Path, default=Path("out"))
-    args = parser.parse_args(argv)
-    trial_args = trial_parser("snake demo").parse_args(["--controller", args.controller, "--seed", str(args.seed)])
-    result = _run("snake demo", trial_args)
-    if result is None:
-        return 2
-    plot = args.out / f"demo_{args.controller}_{args.seed}.png"
-    _write_outputs(result, args.out / f"demo_{args.controller}_{args.seed}.json", plot)
-    print(f"cycles per metre: {result.cycles_per_meter:.3f}")
-    print(f"escaped: {result.escaped}")
-    print(f"wall time: {result.wall_time_s:.1f} s for {result.sim_time_s:.1f} s simulated")
-    print(f"plot: {plot}")
-    return 0
-
-
 def bench_world_main(argv: list[str]) -> int:
     """`snake bench world`: real-time factor of one trial, then where the time goes."""
     from sim_world.trial import run_trial

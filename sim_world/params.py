@@ -5,6 +5,7 @@ so they never go stale when a field is overridden with `dataclasses.replace`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,6 +61,18 @@ class WorldParams:
     #: 0.03 m piece half-length + 0.046 m radii + 0.17 m of travel), checked every peg_refresh s
     peg_activation_distance: float = 0.25  # m
     peg_refresh: float = 0.05  # s
+
+    def __post_init__(self) -> None:
+        if self.ground not in ("model", "pybullet"):
+            raise ValueError(f"world.ground must be 'model' or 'pybullet', not {self.ground!r}")
+        positive = ("physics_dt", "gravity", "friction_eps", "plane_hz", "peg_activation_distance", "peg_refresh")
+        for name in positive + ("mu_ground", "mu_peg"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and (value > 0 if name in positive else value >= 0)):
+                raise ValueError(f"world.{name} must be a finite number {'> 0' if name in positive else '>= 0'}, "
+                                 f"got {value}")
+        if self.solver_iterations < 1:
+            raise ValueError(f"world.solver_iterations must be >= 1, got {self.solver_iterations}")
 
 
 def segment_lengths(robot: RobotParams) -> np.ndarray:

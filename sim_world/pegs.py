@@ -7,6 +7,7 @@ on the board as drawn: a peg the body would overlap is pushed out to touch it
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,16 @@ class PegParams:
     #: the front half beyond it, a typical escape 6-10 (docs/results.md, "Board calibration")
     field_radius: float = 3.5
     max_attempts_per_peg: int = 40  # dart throwing gives up after this many misses per peg
+
+    def __post_init__(self) -> None:
+        if self.kind not in PEG_KINDS:
+            raise ValueError(f"unknown peg kind {self.kind!r}; choose one of {', '.join(PEG_KINDS)}")
+        for name in ("radius", "min_distance", "spacing", "field_radius"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"pegs.{name} must be a finite number > 0, got {value}")
+        if self.max_attempts_per_peg < 1:
+            raise ValueError(f"pegs.max_attempts_per_peg must be >= 1, got {self.max_attempts_per_peg}")
 
 
 def density_of(params: PegParams) -> float:

@@ -31,8 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from sim_world.bench_fig6 import DEFAULT_BOARD, EVALUATION_SEED, Job, board_names, run_jobs, worker_pool
+from sim_world.params import RobotParams
 
-K_SPRING = 20.0  # N·m/rad, sim_world.params.RobotParams.k_spring
+K_SPRING = RobotParams().k_spring  # N·m/rad
 #: typical Σ_i J_i² of a parameter over the joints it couples (A: ~3 joints at sin²;
 #: ωs: A cos φ (s - e_j) over a half-wave); 0: the free admittance
 LOOP_SHARE = {"amplitude": 1.5, "omega_s": 0.03, "phase": 0.0, "offset": 0.0}
@@ -266,6 +267,14 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(str(err))
     if not space:
         return _fail(f"controller {args.controller!r} has no gains to tune")
+    if not isinstance(args.base, dict):
+        return _fail(f"--base must be a JSON object, got {json.dumps(args.base)}")
+    try:  # the base overrides as every trial will apply them, checked before any study starts
+        from head_planner.controller import controller_params
+
+        controller_params(args.controller, overrides_from_params(shipped_point(args.controller, space), args.base))
+    except ValueError as err:
+        return _fail(str(err))
     if args.jobs < 1 or args.batch < 1 or args.duration <= 0 or args.budget < 1:
         return _fail("--jobs, --batch and --budget must be >= 1 and --duration > 0")
     storage = args.storage or f"sqlite:///out/tune/{args.controller}.db"

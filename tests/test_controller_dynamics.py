@@ -176,17 +176,19 @@ def test_held_push_on_standing_wave_yields_its_way(name, joint_s):
     is the amplitude's yield (ε: test_cpg_offset_yields_where_the_derivation_says).
     """
     overrides = {"wave": STILL, **(CPG_AMPLITUDE_ONLY if name in CPG_CONTROLLERS else {})}
+    # 2 N·m, or for a CPG the push whose shape force g τ is 0.32, whatever its shipped gain g
+    torque = 0.32 / controller_params(name).amplitude_feedback_gain if name in CPG_CONTROLLERS else 2.0
     for j in (0, 3, 4, 8):
         for sign in (1.0, -1.0):
             ctrl, free = (make_controller(name, joint_s, 0.4, overrides) for _ in range(2))
             push = np.zeros(len(joint_s))
-            push[j] = 2.0 * sign
+            push[j] = torque * sign
             a = b = np.zeros(len(joint_s))
             for k in range(400):
                 a = ctrl.step(a, push, k * 0.005, 0.005)
                 b = free.step(b, np.zeros(len(joint_s)), k * 0.005, 0.005)
                 assert (a[j] - b[j]) * sign >= -1e-12, (name, j, k)
-            assert (a[j] - b[j]) * sign > 1e-4  # and it did yield (the tuned CPG amplitude feedback is weak)
+            assert (a[j] - b[j]) * sign > 1e-3  # and it did yield
 
 
 @pytest.mark.parametrize("name", CPG_CONTROLLERS)

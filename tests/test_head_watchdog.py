@@ -1,4 +1,4 @@
-"""The head watches its robot, and a robot taken by another head comes back (issue 19).
+"""The head watches its robot, and a robot taken by another head comes back.
 
 - pure: ``watch_robot`` names the modules that follow another epoch or stopped answering;
   ``epoch_to_follow`` (modules.policy) obeys the highest epoch until its head has been

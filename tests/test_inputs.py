@@ -1,4 +1,4 @@
-"""Bad input is refused before anything runs, in one line (issue 19).
+"""Bad input is refused before anything runs, in one line.
 
 - ``controller_params``: an override of the wrong type (a string, null, a bool, a list
   where a number goes) or out of range (NaN, or past the ShapeState schema's range, which

@@ -1,4 +1,4 @@
-"""Clean exits (issue 19): a crash is one line and a non-zero status, and a cut-short run keeps its record.
+"""Clean exits: a crash is one line and a non-zero status, and a cut-short run keeps its record.
 
 - the head: an exception in its loop ends the process with one line on stderr and exit 1;
 - `snake launch`: a node that dies makes it exit 1 with one line naming the node and its exit

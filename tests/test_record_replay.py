@@ -1,4 +1,4 @@
-"""Recording, replay and plots of a real lockstep run (issue 9).
+"""Recording, replay and plots of a real lockstep run.
 
 One `snake launch --record` of a 6-module lockstep run (world, head, 6 modules, recorder:
 real processes over Zenoh on loopback) is shared by the tests:

@@ -40,8 +40,9 @@ class ShapeParams:
     wave: WaveParams = field(default_factory=WaveParams)
     basis: str = "halfwave"
     compliant: frozenset = frozenset({"amplitude", "omega_s", "phase"})
-    # Tuned on seeds 0-7 by `snake bench tune` (docs/results.md, "Board calibration"): amp-wave-phase's
-    # values. The amplitude's: K = 3 with the loop through the SEA spring at ωn = 6 rad/s, ζ = 1 (a
+    # The shape-based presets' gains; their `snake bench tune` studies found none better on the paper
+    # board (docs/results.md, "Tuning"). The amplitude's: K = 3 with the loop through the SEA spring at
+    # ωn = 6 rad/s, ζ = 1 (a
     # light set such as M 0.0075, B 0.16, K 0.97 closes a 10 Hz loop with ζ 0.17 and shakes the body).
     amplitude_gains: Admittance = Admittance(mass=0.917, damping=11.0, stiffness=3.0)
     omega_s_gains: Admittance = Admittance(mass=0.206, damping=0.934, stiffness=0.589)
@@ -101,8 +102,8 @@ class CPGParams:
 
     wave: WaveParams = field(default_factory=WaveParams)
     feedback: str = "central"  # "central" (13-14), "decentral" (15-16) or "none"
-    # Tuned on seeds 0-9 by `snake bench tune` with the body placed between the pegs
-    # (docs/results.md, "Board calibration"): the best sample for both CPGs.
+    # A base that the cpg-central and cpg-decentral presets override with their tuned gains
+    # (head_planner/core/presets.py; docs/results.md, "Tuning").
     coupling: float = 9.57  # w of eq. (2), 1/s
     amplitude_rate: float = 10.0  # a of eq. (3), 1/s
     offset_gains: Admittance = Admittance(mass=0.05, damping=0.6, stiffness=1.0)  # Mε, Bε, Kε
