@@ -10,6 +10,7 @@ memory is for its own loop.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -131,7 +132,13 @@ def _initial_oscillators(spec: ModuleSpec, t0: float) -> list[Oscillator]:
 
 def eps0(spec: ModuleSpec) -> float:
     assert isinstance(spec.params, CPGParams), "a CPG module's"
-    return nominal_offset(spec.params, uniform_spacing(active_arc_length_list(spec.n_modules)))
+    return _nominal_offset(spec.params, spec.n_modules)
+
+
+@functools.lru_cache(maxsize=8)
+def _nominal_offset(params: CPGParams, n_modules: int) -> float:
+    """ε0 of a robot, computed once: the module asks every tick."""
+    return nominal_offset(params, uniform_spacing(active_arc_length_list(n_modules)))
 
 
 def update(spec: ModuleSpec, state: State, inputs: Inputs) -> tuple[State, Outputs]:
@@ -162,7 +169,8 @@ def update(spec: ModuleSpec, state: State, inputs: Inputs) -> tuple[State, Outpu
 
 def joint_command(setpoint: float, last_command: float, joint_limit: float = JOINT_LIMIT) -> float:
     """The motor command for a setpoint: within the joint limit (the tighter of the actuator's and
-    transport.messages.JOINT_LIMIT, ±1.57 rad); a setpoint that is not a number keeps the last command."""
+    transport.messages.JOINT_LIMIT, ±1.57 rad); a setpoint that is not finite (a numeric fault
+    upstream, not an intent) keeps the last command."""
     limit = min(joint_limit, JOINT_LIMIT)
     if not math.isfinite(setpoint):
         setpoint = last_command if math.isfinite(last_command) else 0.0

@@ -77,7 +77,9 @@ def test_the_defaults_of_every_controller_pass():
 
 
 def test_the_module_clamps_its_command_to_the_joint_limit():
-    assert messages.JOINT_LIMIT == 1.57
+    from sim_world.params import RobotParams
+
+    assert messages.JOINT_LIMIT == RobotParams().joint_limit == 1.57  # one limit, wire and actuator
     assert core.joint_command(1.60, 0.0) == 1.57 and core.joint_command(-1.62, 0.0) == -1.57
     assert core.joint_command(1.0, 0.0) == 1.0
     assert core.joint_command(math.nan, 0.3) == 0.3 and core.joint_command(math.inf, 0.3) == 0.3
