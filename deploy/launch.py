@@ -123,26 +123,38 @@ class Supervisor:
     def stop_all(self, grace: float = STOP_GRACE) -> None:
         """SIGTERM every group, wait up to ``grace``, SIGKILL what is left; reap everything."""
         runs = list(self.running.values())
+        stop_groups([run.proc for run in runs], grace)
         for run in runs:
-            signal_group(run.proc, signal.SIGTERM)
-        deadline = time.monotonic() + grace
-        for run in runs:
-            try:
-                run.proc.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-        for run in runs:  # the group too: a node's own children must not outlive it
-            signal_group(run.proc, signal.SIGKILL)
-            try:
-                run.proc.wait(2.0)
-            except subprocess.TimeoutExpired:
-                pass
             if run.node.role != "world":  # the world's status is the run's
                 self.events.append((time.monotonic(), run.node.name, f"stopped {run.proc.returncode}"))
         self.running.clear()
 
     def pids(self) -> list[int]:
         return [r.proc.pid for r in self.running.values()]
+
+
+def stop_groups(procs: list[subprocess.Popen], grace: float, resume: bool = False) -> set[int]:
+    """SIGTERM every process group (after SIGCONT if `resume`: a frozen one cannot stop), wait
+    up to `grace`, then SIGKILL every group (a node's own children must not outlive it) and reap.
+    Returns the pids that were still running when the grace ran out."""
+    for proc in procs:
+        if resume:
+            signal_group(proc, signal.SIGCONT)
+        signal_group(proc, signal.SIGTERM)
+    deadline = time.monotonic() + grace
+    for proc in procs:
+        try:
+            proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+    late = {proc.pid for proc in procs if proc.poll() is None}
+    for proc in procs:
+        signal_group(proc, signal.SIGKILL)
+        try:
+            proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            pass
+    return late
 
 
 def signal_group(proc: subprocess.Popen, sig: int) -> None:

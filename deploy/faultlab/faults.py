@@ -40,7 +40,7 @@ from pathlib import Path
 
 from deploy.faultlab.netlab import Netlab, NetlabError, available
 from deploy.graph import ZENOH_RUNTIME
-from deploy.launch import raise_world_priority, signal_group
+from deploy.launch import raise_world_priority, signal_group, stop_groups
 from deploy.tcp_tuning import SYSCTLS
 from transport.args import run_argv
 
@@ -414,22 +414,11 @@ class LabRun:
     def stop_all(self) -> None:
         """SIGCONT (a frozen one cannot stop), SIGTERM every group, bounded wait, SIGKILL the rest."""
         live = [p for p in self.procs.values() if p.popen.poll() is None]
-        for p in live:
-            signal_group(p.popen, signal.SIGCONT)
-            signal_group(p.popen, signal.SIGTERM)
-        deadline = time.monotonic() + STOP_GRACE
-        for p in live:
-            try:
-                p.popen.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-        self.stop_killed |= {p.name for p in live if p.popen.poll() is None}
-        for p in list(self.procs.values()) + self.ended:
-            signal_group(p.popen, signal.SIGKILL)
-            try:
-                p.popen.wait(5.0)
-            except subprocess.TimeoutExpired:
-                pass
+        late = stop_groups([p.popen for p in live], STOP_GRACE, resume=True)
+        self.stop_killed |= {p.name for p in live if p.popen.pid in late}
+        for p in list(self.procs.values()) + self.ended:  # the groups of those that ended before, too
+            if p not in live:
+                signal_group(p.popen, signal.SIGKILL)
 
     # what happened --------------------------------------------------------------------------
     def outcome(self) -> dict:
