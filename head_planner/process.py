@@ -53,13 +53,13 @@ from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
 from head_planner.shape_state import ShapeState, advance_state, initial_shape_state
 from head_planner.windows import windows_on_body
-from transport import keys, messages
+from transport import keys, loop, messages
 from transport.args import add_run_arguments, positive
 from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, HeadStatus, ModuleFeedback
 from transport.rejections import RejectionCounter
-from transport.runtime import FixedRate, StopFlag, log_event, setup_logging
+from transport.runtime import StopFlag, log_event, setup_logging
 from transport.messages import INCARNATION, UINT64_MAX, encode, replace as replace_message
 from transport.staleness import Baselines, Staleness
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
@@ -444,9 +444,74 @@ class HeadProcess:
         self.token.undeclare()
 
 
+class LockstepHead:
+    """Broadcast tick k+1 once tick k's feedback is in from every live active module (or its wait ran out).
+
+    A transport.loop controller under the Barrier: ``read`` collects the feedback of tick k and
+    says whether the tick is complete, ``update`` is the controller's step, ``write`` the
+    broadcast of k+1; while waiting, ``idle`` re-sends the last broadcast and the status.
+    """
+
+    def __init__(self, h: HeadProcess, k: int, now: float):
+        self.h, self.k = h, k
+        self.missed: set[int] = set()
+        self.got: dict[int, ModuleFeedback] = {}
+        self.started = self.last_sent = now
+        self.budget = 0.0
+        self.wake = -math.inf  # read at once after a broadcast
+        self.now = now  # when read judged the tick
+
+    def wake_at(self) -> float:
+        return self.wake
+
+    def read(self, now: float, late: float):
+        h, spec, args = self.h, self.h.spec, self.h.args
+        for fb in h.collect(0.0):
+            if fb.tick == self.k:
+                self.got[fb.index] = fb
+        self.now = now = time.monotonic()
+        expected = [m for m in spec.active if m not in h.gone()]
+        waiting = [m for m in expected if m not in self.got]
+        self.budget = max((0.005 if m in self.missed else args.input_timeout) for m in waiting) if waiting else 0.0
+        if waiting and now - self.started < self.budget:
+            return None
+        self.missed = set(waiting)
+        if waiting:
+            h.log.debug("tick %d without feedback of %s", self.k, waiting)
+        torques, angles = joint_inputs(spec, self.got)
+        assert h.state is not None, "the initial state is set before the first tick"
+        t = next(iter(self.got.values())).t if self.got else h.state.t
+        return torques, angles, t
+
+    def update(self, inputs, now: float) -> HeadState:
+        h = self.h
+        torques, angles, t = inputs
+        assert h.state is not None, "the initial state is set before the first tick"
+        h.state = step(h.spec, h.state, torques, angles, t, h.spec.dt)
+        return h.state
+
+    def write(self, state: HeadState, now: float) -> None:
+        h = self.h
+        self.k += 1
+        now = time.monotonic()
+        h.broadcast(self.k, now)
+        self.got = {i: fb for i, fb in self.got.items() if fb.tick == self.k}
+        self.started = self.last_sent = now
+        h.status(now, max(1.0, h.args.input_timeout))
+        self.wake = -math.inf
+
+    def idle(self, now: float) -> None:
+        h, args, now = self.h, self.h.args, self.now
+        if now - self.last_sent >= args.resend:
+            h.resend(now)
+            self.last_sent = now
+        h.status(now, max(1.0, args.input_timeout))
+        self.wake = min(self.last_sent + args.resend, self.started + self.budget)
+
+
 def run_lockstep(h: HeadProcess, stop: StopFlag) -> None:
-    """Broadcast tick k+1 once tick k's feedback is in from every live active module (or its wait ran out)."""
-    spec, args = h.spec, h.args
+    """Wait for the world's first tick, broadcast the initial state, then LockstepHead in transport.loop."""
+    spec = h.spec
     while not stop and h.clock is None:  # the world's first tick sets the time of the initial state
         h.collect(0.1)
     if stop or h.clock is None:
@@ -457,81 +522,74 @@ def run_lockstep(h: HeadProcess, stop: StopFlag) -> None:
     h.state = initial_state(spec, h.clock.t)
     h.broadcast(k, now)
     h.log.info("initial state at t=%.3f s, tick %d", h.clock.t, k)
-    missed: set[int] = set()
-    got: dict[int, ModuleFeedback] = {}
-    started, last_sent = now, now
-    timeout = 0.0
-    while not stop:
-        for fb in h.collect(timeout):
-            if fb.tick == k:
-                got[fb.index] = fb
-        now = time.monotonic()
-        expected = [m for m in spec.active if m not in h.gone()]
-        waiting = [m for m in expected if m not in got]
-        budget = max((0.005 if m in missed else args.input_timeout) for m in waiting) if waiting else 0.0
-        if waiting and now - started < budget:
-            if now - last_sent >= args.resend:
-                h.resend(now)
-                last_sent = now
-            h.status(now, max(1.0, args.input_timeout))
-            timeout = min(0.1, max(0.0, min(last_sent + args.resend, started + budget) - now))
-            continue
-        missed = set(waiting)
-        if waiting:
-            h.log.debug("tick %d without feedback of %s", k, waiting)
-        torques, angles = joint_inputs(spec, got)
-        t = next(iter(got.values())).t if got else h.state.t
-        h.state = step(spec, h.state, torques, angles, t, spec.dt)
-        k += 1
-        now = time.monotonic()
-        h.broadcast(k, now)
-        got = {i: fb for i, fb in got.items() if fb.tick == k}
-        started = last_sent = now
-        h.status(now, max(1.0, args.input_timeout))
-        timeout = 0.0
+    loop.run(LockstepHead(h, k, now), loop.Barrier(lambda timeout: h.inbox.wait(timeout)), stop)
 
 
-def run_realtime(h: HeadProcess, stop: StopFlag) -> None:
+class RealtimeHead:
     """Fixed rate. Active: the fresh feedback of each module (NaN for the rest), step, broadcast.
 
     Standby: follow the highest epoch's broadcasts; take over when its head dies or falls silent.
-    Either: step down on hearing a higher epoch than one's own.
+    Either: step down on hearing a higher epoch than one's own. A transport.loop controller
+    under the Periodic policy: ``read`` gives the step's inputs (``()``: broadcast the state as
+    it is), or None for a standby that goes on following (``idle``: its status only).
     """
-    spec = h.spec
-    clock = FixedRate(spec.dt)
-    # The wave starts with the robot's first feedback: until then the initial state is held, so
-    # the modules' first setpoints are the start pose, however long the others took to come up.
-    robot_heard = not h.active
-    if h.active:
-        h.state = initial_state(spec, 0.0)
-    while not stop:
-        late = clock.wait(stop)
-        if stop:
-            break
-        now = time.monotonic()
+
+    def __init__(self, h: HeadProcess):
+        self.h = h
+        # The wave starts with the robot's first feedback: until then the initial state is held, so
+        # the modules' first setpoints are the start pose, however long the others took to come up.
+        self.robot_heard = not h.active
+        if h.active:
+            h.state = initial_state(h.spec, 0.0)
+        self.now = time.monotonic()
+
+    def wake_at(self) -> float:
+        return -math.inf  # the Periodic policy keeps the time
+
+    def read(self, now: float, late: float):
+        h, spec = self.h, self.h.spec
         if late > 0.25:
             log_event(h.log, "resumed", now, gap=late)
         h.collect(0.0)
-        now = time.monotonic()
+        self.now = now = time.monotonic()
         if h.active and h.top_epoch > h.epoch and h.top_heard >= 2:
             h.step_down(now)
         if not h.active:
             # after our own stall, what the others sent may still be on its way: judge next tick
             reason = h.takeover_reason(now) if late < 2 * spec.dt else None
             if reason is None:
-                h.status(now, h.args.feedback_timeout)
-                continue
+                return None
             h.take_over(reason, now)
-            robot_heard = True
-        elif h.last_broadcast is not None and (robot_heard or h.last_feedback):
-            robot_heard = True
+            self.robot_heard = True
+        elif h.last_broadcast is not None and (self.robot_heard or h.last_feedback):
+            self.robot_heard = True
             fresh = {i: h.last_feedback[i][0] for i in h.track(now)}
-            torques, angles = joint_inputs(spec, fresh)
+            return joint_inputs(spec, fresh)
+        return ()
+
+    def update(self, inputs, now: float) -> HeadState | None:
+        h = self.h
+        if inputs:
+            torques, angles = inputs
             assert h.state is not None, "an active head has a state: the initial one or the one it took over"
-            h.state = step(spec, h.state, torques, angles, h.state.t, spec.dt)
-        h.broadcast(0, now)
-        h.status(now, h.args.feedback_timeout)
-    h.missed_ticks = clock.missed
+            h.state = step(h.spec, h.state, torques, angles, h.state.t, h.spec.dt)
+        return h.state
+
+    def write(self, state: HeadState | None, now: float) -> None:
+        self.h.broadcast(0, self.now)
+        self.h.status(self.now, self.h.args.feedback_timeout)
+
+    def idle(self, now: float) -> None:
+        self.h.status(self.now, self.h.args.feedback_timeout)
+
+
+def run_realtime(h: HeadProcess, stop: StopFlag) -> None:
+    """RealtimeHead in transport.loop at the control rate."""
+    clock = loop.Periodic(h.spec.dt)
+    try:
+        loop.run(RealtimeHead(h), clock, stop)
+    finally:
+        h.missed_ticks = clock.missed
 
 
 def parser() -> argparse.ArgumentParser:

@@ -1,8 +1,11 @@
 """`snake module --index I ...`: one SEA module's process (read -> update -> write).
 
-Thin on purpose: parse flags, open the session, then a loop that reads the
-hardware and the head's broadcast, calls the pure update (modules.core) and
-writes the command and feedback. Two waiting policies around the same update:
+Thin on purpose: parse flags, open the session, then transport.loop's one loop
+that reads the hardware and the head's broadcast, calls the pure update
+(modules.core) and writes the command and feedback. A pitch module's feedback,
+which no head reads, goes out only while a subscriber matches it (a Zenoh
+matching listener). Two controllers of that loop, both under its Barrier
+(woken by an input or a deadline):
 
 - lockstep: tick k runs when encoders of tick k, the head's ShapeState of
   tick k and (CPG) the neighbours' NeighborPhase of tick k-1 are all here
@@ -41,6 +44,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 from head_planner.core.cpg import NeighborPhase as CoreNeighbor
 from head_planner.core.joints import DEFAULT_MODULES
@@ -48,7 +52,7 @@ from modules import core
 from modules.policy import IGNORE_EPOCH, LATE_PERIODS, SAME_EPOCH, STOP_MODES, Deadlines, ReopenWatch, \
     epoch_to_follow, pitch_command_due
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
-from transport import keys
+from transport import keys, loop
 from transport.args import add_run_arguments, non_negative, positive
 from transport.inbox import Delivery, Inbox
 from transport.liveliness import declare_alive
@@ -135,6 +139,7 @@ class ModuleProcess:
         self.delays = Baselines()  # per sender: how late each message came (realtime ages)
         self.ignored_heads: set = set()  # (sender, epoch) of lower epochs already logged
         self.first_feedback = True
+        self.feedback_read = True  # an active joint's feedback always goes out (the head's fan-in)
         self.missed_ticks = 0  # realtime: updates on the module's own clock, with no new input
         self._bind(session)
 
@@ -142,6 +147,12 @@ class ModuleProcess:
         """Publishers, subscriptions and the token on a session (the hardware's are bound already)."""
         spec, robot = self.spec, self.robot
         self.feedback_pub = declare_control_publisher(session, keys.module_feedback(robot, spec.index))
+        self.feedback_listener: Any = None
+        if not spec.is_active:
+            # no head waits for a straight joint's feedback: it goes out only while a subscriber
+            # (snake status, the recorder, the launcher's sampling, a fault observer) matches its key
+            self.feedback_listener = self.feedback_pub.declare_matching_listener(self._on_matching)
+            self.feedback_read = _matching(self.feedback_pub.matching_status)
         self.neighbor_pub = declare_control_publisher(session, keys.module_neighbor(robot, spec.index)) \
             if spec.is_cpg else None
         if spec.is_active:
@@ -151,6 +162,10 @@ class ModuleProcess:
                 if m is not None:
                     self.inbox.subscribe(keys.module_neighbor(robot, m), NEIGHBOR)
         self.token = declare_alive(session, robot, "module", spec.index)  # after the subscriptions
+
+    def _on_matching(self, status) -> None:
+        """Zenoh's callback when a subscriber of our feedback appears or the last one goes."""
+        self.feedback_read = _matching(status)
 
     def reopen(self, why: str, age: float, now: float, stop=None) -> None:
         """Close the session and open a new one: a new session id, so every peer makes fresh links
@@ -238,7 +253,8 @@ class ModuleProcess:
             torque=_clip(out.torque, TORQUE_LIMIT), setpoint=_clip(out.setpoint, TWO_PI), status=out.status,
             shape_seq=shape.seq if shape is not None else 0, shape_epoch=shape.epoch if shape is not None else 0,
             loop_rate_hz=self.rate.rate())
-        self.feedback_pub.put(encode(fb))
+        if self.feedback_read:
+            self.feedback_pub.put(encode(fb))
         nb = None
         if out.neighbor is not None:
             assert self.neighbor_pub is not None, "only a CPG module has neighbour messages, and their publisher"
@@ -260,7 +276,8 @@ class ModuleProcess:
         reading, out, tick, fb, nb = self.last_sent[0]
         self.hw.write(out.motor_angle, out.mode, fb.t, tick)
         self.seq["feedback"] += 1
-        self.feedback_pub.put(encode(_with(fb, seq=self.seq["feedback"], stamp=now)))
+        if self.feedback_read:
+            self.feedback_pub.put(encode(_with(fb, seq=self.seq["feedback"], stamp=now)))
         if nb is not None:
             assert self.neighbor_pub is not None, "only a CPG module has neighbour messages, and their publisher"
             self.seq["neighbor"] += 1
@@ -270,12 +287,22 @@ class ModuleProcess:
         if self.session is None:  # a reopen that could not open: nothing is declared
             return
         self.inbox.close()
+        if self.feedback_listener is not None:
+            self.feedback_listener.undeclare()
+        self.feedback_pub.undeclare()
+        if self.neighbor_pub is not None:
+            self.neighbor_pub.undeclare()
         self.token.undeclare()
         self.hw.close()
 
 
 def _missed(p: ModuleProcess) -> int:
     return getattr(p, "missed_ticks", 0)
+
+
+def _matching(status) -> bool:
+    """A MatchingStatus as a bool (zenoh-python returns the struct; its stub says bool)."""
+    return bool(getattr(status, "matching", status))
 
 
 def _clip(value: float, limit: float) -> float:
@@ -287,50 +314,51 @@ def _with(msg, **changes):
 
 
 # -- lockstep -------------------------------------------------------------------------
-def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
-    """Tick k when its inputs are here (or their wait ran out); see the module docstring."""
-    spec, args = p.spec, p.args
-    done: int | None = None
-    done_sync = 0
-    last_sent = time.monotonic()
-    missed = {"shape": False, "neighbor": False}
-    initial: dict | None = None
-    give_up = math.inf  # when the tick waiting for inputs goes on without them
-    while not stop:
-        now = time.monotonic()
+class LockstepModule:
+    """Tick k when its inputs are here (or their wait ran out); see the module docstring.
+
+    A transport.loop controller under the Barrier: ``read`` says whether tick k may run,
+    ``update`` is modules.core.update, ``write`` the command and feedback; while waiting,
+    ``idle`` re-sends the last tick's outputs every ``--resend`` s.
+    """
+
+    def __init__(self, p: ModuleProcess):
+        self.p = p
+        self.done: int | None = None
+        self.done_sync = 0
+        self.last_sent = time.monotonic()
+        self.missed = {"shape": False, "neighbor": False}
+        self.initial: dict | None = None
+        self.give_up = math.inf  # when the tick waiting for inputs goes on without them
+
+    def wake_at(self) -> float:
         # before tick 0 there is nothing to re-send: wake for inputs only, not in a busy loop
-        wake = give_up if done is None else min(last_sent + args.resend, give_up)
-        d = p.inbox.get(min(0.1, max(0.0, wake - now)))
-        now = time.monotonic()
-        if d is not None:
+        return self.give_up if self.done is None else min(self.last_sent + self.p.args.resend, self.give_up)
+
+    def read(self, now: float, late: float):
+        p, spec, args = self.p, self.p.spec, self.p.args
+        for d in p.inbox.drain():
             p.dispatch(d, now)
-            for d in p.inbox.drain():
-                p.dispatch(d, now)
         reading = p.hw.peek()
-        if reading is not None and done is not None and reading.sync != done_sync:
-            done = None  # the world's ticks started over (restart, or a re-sync past an extreme tick)
-        if reading is None or (done is not None and reading.tick <= done):
-            if done is not None and now - last_sent >= args.resend:
-                p.resend(now)
-                last_sent = now
-            continue
+        if reading is not None and self.done is not None and reading.sync != self.done_sync:
+            self.done = None  # the world's ticks started over (restart, or a re-sync past an extreme tick)
+        if reading is None or (self.done is not None and reading.tick <= self.done):
+            return None
         k = reading.tick
-        if spec.is_cpg and initial is None:
-            initial = core.initial_neighbor_messages(spec, reading.t)
+        if spec.is_cpg and self.initial is None:
+            self.initial = core.initial_neighbor_messages(spec, reading.t)
         entry = p.rx.shapes.get(k) if spec.is_active else None
-        previous, following, have_neighbors = _lockstep_neighbors(p, k, initial if k == 0 else None)
+        previous, following, have_neighbors = _lockstep_neighbors(p, k, self.initial if k == 0 else None)
         have_shape = entry is not None or not spec.is_active
         waited = now - reading.received
-        budget_shape = 0.005 if missed["shape"] else args.input_timeout
-        budget_nb = 0.005 if missed["neighbor"] else args.input_timeout
+        budget_shape = 0.005 if self.missed["shape"] else args.input_timeout
+        budget_nb = 0.005 if self.missed["neighbor"] else args.input_timeout
         ready = (have_shape or waited > budget_shape) and (have_neighbors or waited > budget_nb)
-        give_up = reading.received + max(0.0 if have_shape else budget_shape, 0.0 if have_neighbors else budget_nb)
+        self.give_up = reading.received + max(0.0 if have_shape else budget_shape,
+                                              0.0 if have_neighbors else budget_nb)
         if not ready:
-            if done is not None and now - last_sent >= args.resend:
-                p.resend(now)
-                last_sent = now
-            continue
-        missed["shape"], missed["neighbor"] = not have_shape, not have_neighbors
+            return None
+        self.missed["shape"], self.missed["neighbor"] = not have_shape, not have_neighbors
         if entry is None and spec.is_active:
             entry = p.rx.newest_shape  # late head: the newest state, dead-reckoned from its own time
         shape_msg = entry[0] if entry is not None else None
@@ -338,10 +366,28 @@ def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
         inputs = core.Inputs(t=reading.t, shape_t=reading.t, motor=reading.motor, output=reading.output,
                              shape=shape_msg, shape_age=shape_age, encoder_age=0.0,
                              previous=previous, following=following)
-        p.state, out = core.update(spec, p.state, inputs)
-        p.rate.tick(now)
-        p.publish(reading, inputs, out, k, now)
-        done, done_sync, last_sent, give_up = k, reading.sync, now, math.inf
+        return reading, inputs
+
+    def update(self, got, now: float):
+        reading, inputs = got
+        self.p.state, out = core.update(self.p.spec, self.p.state, inputs)
+        return reading, inputs, out
+
+    def write(self, done, now: float) -> None:
+        reading, inputs, out = done
+        self.p.rate.tick(now)
+        self.p.publish(reading, inputs, out, reading.tick, now)
+        self.done, self.done_sync, self.last_sent, self.give_up = reading.tick, reading.sync, now, math.inf
+
+    def idle(self, now: float) -> None:
+        if self.done is not None and now - self.last_sent >= self.p.args.resend:
+            self.p.resend(now)
+            self.last_sent = now
+
+
+def run_lockstep(p: ModuleProcess, stop: StopFlag) -> None:
+    """The lockstep module (LockstepModule) in transport.loop, woken by its inputs."""
+    loop.run(LockstepModule(p), loop.Barrier(lambda timeout: p.inbox.wait(timeout)), stop)
 
 
 def _lockstep_neighbors(p: ModuleProcess, k: int, initial: dict | None):
@@ -368,7 +414,20 @@ def _lockstep_neighbors(p: ModuleProcess, k: int, initial: dict | None):
 
 
 # -- realtime -------------------------------------------------------------------------
-def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
+@dataclass(frozen=True)
+class RealtimeInputs:
+    """What one realtime update acts on, and why it runs."""
+
+    reading: Any
+    inputs: core.Inputs
+    shape_id: tuple | None
+    shape_age: float
+    new_shape: bool
+    new_frame: bool
+    timer: bool
+
+
+class RealtimeModule:
     """React to inputs on the wall clock; ages from the senders' stamps (module docstring).
 
     A new encoder frame -> update and send the motor command at once (encoder -> command);
@@ -379,41 +438,49 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
     sends its command, and its feedback with it, when the command changes and every
     ``PITCH_COMMAND_PERIOD`` otherwise (modules.policy.pitch_command_due). A CPG oscillator
     integrates one period per update, so CPG modules act on encoder frames and the timer
-    only (the world's frames come once per period).
+    only (the world's frames come once per period). A transport.loop controller under the
+    Barrier, whose ``wake_at`` is the timer.
     """
-    spec = p.spec
-    fallback = 1.5 * spec.dt
-    start = last_act = last_wake = last_feedback = time.monotonic()
-    neighbor_timeout = spec.deadlines.shape_grace
-    used_shape, used_tick, timer_acts = None, None, 0
-    pitch_sent = None  # (mode, angle, when) of a pitch module's last command
-    reopen_after = getattr(p.args, "reopen_after", 0.0) if p.conf is not None else 0.0
-    watch = ReopenWatch(reopen_after)
-    resumed = False
-    while not stop:
-        d = p.inbox.get(min(0.1, max(0.0, last_act + fallback - time.monotonic())))
-        now = time.monotonic()
-        if now - last_wake > RESUME_GAP:  # frozen (SIGSTOP) or starved: what waits in the inbox is old
-            log_event(p.log, "resumed", now, index=spec.index, gap=now - last_wake)
-            resumed = True
-        last_wake = now
-        if d is not None:
-            p.dispatch(d, now)
+
+    def __init__(self, p: ModuleProcess):
+        self.p = p
+        spec = p.spec
+        self.fallback = 1.5 * spec.dt
+        self.start = self.last_act = self.last_wake = self.last_feedback = time.monotonic()
+        self.neighbor_timeout = spec.deadlines.shape_grace
+        self.used_shape: tuple | None = None
+        self.used_tick: int | None = None
+        self.timer_acts = 0
+        self.pitch_sent: tuple | None = None  # (mode, angle, when) of a pitch module's last command
+        self.reopen_after = getattr(p.args, "reopen_after", 0.0) if p.conf is not None else 0.0
+        self.watch = ReopenWatch(self.reopen_after)
+        self.resumed = False
+        self.stop: StopFlag | None = None
+
+    def wake_at(self) -> float:
+        return self.last_act + self.fallback
+
+    def read(self, now: float, late: float) -> RealtimeInputs | None:
+        p, spec = self.p, self.p.spec
+        if now - self.last_wake > RESUME_GAP:  # frozen (SIGSTOP) or starved: what waits in the inbox is old
+            log_event(p.log, "resumed", now, index=spec.index, gap=now - self.last_wake)
+            self.resumed = True
+        self.last_wake = now
         for d in p.inbox.drain():
             p.dispatch(d, now)
         reading = p.hw.peek()
         if reading is None:
-            last_act = now
-            continue  # nothing to measure yet: no command, no feedback
+            self.last_act = now
+            return None  # nothing to measure yet: no command, no feedback
         entry = p.rx.newest_shape if spec.is_active else None
         shape_id = (entry[0].sender, entry[0].epoch, entry[0].seq) if entry is not None else None
-        new_shape = shape_id is not None and shape_id != used_shape and not spec.is_cpg
-        new_frame = reading.tick != used_tick
-        timer = now - last_act >= fallback
+        new_shape = shape_id is not None and shape_id != self.used_shape and not spec.is_cpg
+        new_frame = reading.tick != self.used_tick
+        timer = now - self.last_act >= self.fallback
         if not (new_shape or new_frame or timer):
-            continue
-        timer_acts += not (new_shape or new_frame)
-        shape, shape_age, shape_t = None, math.inf, now - start
+            return None
+        self.timer_acts += not (new_shape or new_frame)
+        shape, shape_age, shape_t = None, math.inf, now - self.start
         if entry is not None:
             shape, arrived = entry
             shape_age = now - arrived
@@ -421,36 +488,56 @@ def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
         nbs = []
         for m in (spec.previous, spec.following):
             got = p.rx.newest_neighbor.get(m) if m is not None else None
-            nbs.append(core_neighbor(got[0]) if got is not None and now - got[1] <= neighbor_timeout else None)
-        inputs = core.Inputs(t=now - start, shape_t=shape_t, motor=reading.motor, output=reading.output,
+            nbs.append(core_neighbor(got[0]) if got is not None and now - got[1] <= self.neighbor_timeout else None)
+        inputs = core.Inputs(t=now - self.start, shape_t=shape_t, motor=reading.motor, output=reading.output,
                              shape=shape, shape_age=shape_age, encoder_age=now - reading.fresh_at,
                              previous=nbs[0], following=nbs[1])
-        p.state, out = core.update(spec, p.state, inputs)
-        command = new_frame or timer
+        return RealtimeInputs(reading, inputs, shape_id, shape_age, new_shape, new_frame, timer)
+
+    def update(self, got: RealtimeInputs, now: float):
+        self.p.state, out = core.update(self.p.spec, self.p.state, got.inputs)
+        return got, out
+
+    def write(self, done, now: float) -> None:
+        got, out = done
+        p, spec = self.p, self.p.spec
+        command = got.new_frame or got.timer
         if command:
             p.rate.tick(now)  # the control rate: updates on fresh encoders (or the timer) per second
         if command and not spec.is_active:  # a straight joint: on change, else at PITCH_COMMAND_PERIOD
-            command = pitch_command_due((out.mode, out.motor_angle), pitch_sent, now)
+            command = pitch_command_due((out.mode, out.motor_angle), self.pitch_sent, now)
             if command:
-                pitch_sent = (out.mode, out.motor_angle, now)
+                self.pitch_sent = (out.mode, out.motor_angle, now)
         # the world tick of the reading used: the world refuses a position command made from old encoders
         # feedback at least once a period even with the head silent: a standby head judges by it
         # whether it still reaches the robot (head_planner.process takeover_reason)
-        feedback = new_shape or timer or spec.is_cpg or now - last_feedback >= spec.dt
+        feedback = got.new_shape or got.timer or spec.is_cpg or now - self.last_feedback >= spec.dt
         if not spec.is_active:
             feedback = command  # no head waits for a straight joint's torque: monitoring, at its command rate
-        p.publish(reading, inputs, out, reading.tick, now, command=command, feedback=feedback)
-        used_shape, used_tick, last_act = shape_id, reading.tick, now
+        p.publish(got.reading, got.inputs, out, got.reading.tick, now, command=command, feedback=feedback)
+        self.used_shape, self.used_tick, self.last_act = got.shape_id, got.reading.tick, now
         if feedback:
-            last_feedback = now
-        if reopen_after:  # an input silent for long: a link Zenoh may never restore (docs/faults.md)
-            ages = {"encoders": inputs.encoder_age, **({"shape": shape_age} if spec.is_active else {})}
-            why = watch.check(ages, now, resumed, p.linked)
-            resumed = False
+            self.last_feedback = now
+        if self.reopen_after:  # an input silent for long: a link Zenoh may never restore (docs/faults.md)
+            ages = {"encoders": got.inputs.encoder_age, **({"shape": got.shape_age} if spec.is_active else {})}
+            why = self.watch.check(ages, now, self.resumed, p.linked)
+            self.resumed = False
             if why is not None:
-                p.reopen(why, ages[why], now, stop)
-                last_wake = time.monotonic()  # the reopen's own time is no freeze
-    p.missed_ticks = timer_acts
+                p.reopen(why, ages[why], now, self.stop)
+                self.last_wake = time.monotonic()  # the reopen's own time is no freeze
+
+    def idle(self, now: float) -> None:
+        pass
+
+
+def run_realtime(p: ModuleProcess, stop: StopFlag) -> None:
+    """The realtime module (RealtimeModule) in transport.loop, woken by its inputs or its timer."""
+    m = RealtimeModule(p)
+    m.stop = stop
+    try:
+        loop.run(m, loop.Barrier(lambda timeout: p.inbox.wait(timeout)), stop)
+    finally:
+        p.missed_ticks = m.timer_acts
 
 
 # -- entry point ----------------------------------------------------------------------

@@ -41,6 +41,7 @@ class Inbox:
         self.overflow = 0  # samples dropped because the queue was full
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._subs: list = []  # (tag, subscriber)
+        self._held: Delivery | None = None  # taken by wait(), handed out first by get() and drain()
 
     def subscribe(self, key: str, tag: str, remote_only: bool = False) -> None:
         """Deliver every sample of ``key`` (may be a wildcard) tagged ``tag``.
@@ -67,8 +68,17 @@ class Inbox:
             sub.undeclare()
             self._subs.remove((t, sub))
 
+    def wait(self, timeout: float) -> bool:
+        """Block until a sample waits (kept for the next :meth:`get` or :meth:`drain`), at most ``timeout`` s."""
+        if self._held is None:
+            self._held = self.get(timeout)
+        return self._held is not None
+
     def get(self, timeout: float) -> Delivery | None:
         """The next sample, waiting at most ``timeout`` s (None if none came)."""
+        if self._held is not None:
+            d, self._held = self._held, None
+            return d
         try:
             if timeout <= 0.0:
                 return self._queue.get_nowait()
@@ -78,7 +88,8 @@ class Inbox:
 
     def drain(self) -> list[Delivery]:
         """Every sample waiting now, oldest first, without blocking."""
-        out = []
+        out = [] if self._held is None else [self._held]
+        self._held = None
         while True:
             try:
                 out.append(self._queue.get_nowait())

@@ -401,7 +401,9 @@ def lockstep_throughput(modules: int, seed: int, duration: float, controller: st
     load_before = load()
     options = RunOptions(modules=modules, controller=controller, mode="lockstep", seed=seed, duration=duration,
                          initial_phase=phase, stop_on_escape=False)
-    res = launch(options, log_dir / "lockstep.json", log_dir=log_dir / "lockstep", show_status=False)
+    meter = TickCpu()
+    res = launch(options, log_dir / "lockstep.json", log_dir=log_dir / "lockstep", show_status=False,
+                 on_progress=meter.see)
     if res.result is None:
         raise RuntimeError(f"lockstep launch exited {res.code} (logs in {res.log_dir})")
     d = res.result
@@ -416,7 +418,101 @@ def lockstep_throughput(modules: int, seed: int, duration: float, controller: st
             "in_process": {"wall_s": round(ip.wall_time_s, 3), "realtime_factor": round(ip_rt, 3)},
             "distributed_over_in_process": round(dist_rt / ip_rt, 4),
             "same_result": bool(abs(d["distance_m"] - ip.distance_m) < 1e-12 and d["sim_time_s"] == ip.sim_time_s),
-            "load_after": load()}
+            "critical_path": meter.result(), "load_after": load()}
+
+
+#: Sequential message hops of one lockstep tick k -> k+1: two branches leave the world's
+#: encoders of tick k and run in parallel; tick k+1 starts when both have arrived. The world
+#: branch: world -> every module (encoders k), module -> world (command k), then the world steps
+#: and sends the encoders of k+1. The head branch: active module -> head (feedback k), head ->
+#: modules (state k+1). A CPG module's neighbour phases of k travel with its feedback (one hop).
+#: ``hops_per_tick`` is the longer branch.
+LOCKSTEP_HOPS = {
+    "world": ("world->module encoders k", "module->world command k"),
+    "head": ("active module->head feedback k", "head->module state k+1"),
+}
+
+
+def _node_kind(cmdline: list[str]) -> tuple[str, int | None] | None:
+    """("world" | "head" | "module", module index) of a `snake` node's command line, or None."""
+    at = next((i for i, a in enumerate(cmdline) if a == "snake_cli" or a.endswith("/snake")), None)
+    kind = cmdline[at + 1] if at is not None and at + 1 < len(cmdline) else None
+    if kind not in ("world", "head", "module"):
+        return None
+    if kind == "module" and "--index" in cmdline:
+        i = cmdline.index("--index")
+        return kind, int(cmdline[i + 1]) if i + 1 < len(cmdline) and cmdline[i + 1].isdigit() else None
+    return kind, None
+
+
+class TickCpu:
+    """CPU s per lockstep tick of each process kind, from /proc/<pid>/stat (utime + stime).
+
+    ``see`` is the launcher's progress callback (one call per world progress line, with the
+    world's tick): it samples the CPU time of every child of this process. The figure of a
+    process is its CPU between the first and the last sample over the ticks between them.
+    """
+
+    def __init__(self):
+        self.first: dict[int, tuple[float, int]] = {}  # pid -> (cpu s, tick)
+        self.last: dict[int, tuple[float, int]] = {}
+        self.kinds: dict[int, tuple[str, int | None]] = {}
+        self.wall: list[tuple[float, int]] = []  # (world's wall s, tick) of the first and the last call
+
+    def see(self, progress: dict) -> None:
+        tick = progress.get("tick")
+        if not isinstance(tick, int):
+            return
+        wall = progress.get("wall")
+        if isinstance(wall, (int, float)):
+            self.wall = [self.wall[0] if self.wall else (float(wall), tick), (float(wall), tick)]
+        for pid in _children(os.getpid()):
+            if pid not in self.kinds:
+                try:
+                    with open(f"/proc/{pid}/cmdline", "rb") as f:
+                        kind = _node_kind(f.read().decode(errors="replace").split("\0"))
+                except OSError:
+                    continue
+                if kind is None:
+                    continue
+                self.kinds[pid] = kind
+            cpu = proc_cpu_s(pid)
+            if cpu is None:
+                continue
+            self.first.setdefault(pid, (cpu, tick))
+            self.last[pid] = (cpu, tick)
+
+    def result(self) -> dict:
+        per: dict[str, list[float]] = {"world": [], "head": [], "active_module": [], "pitch_module": []}
+        for pid, (kind, index) in self.kinds.items():
+            (c0, k0), (c1, k1) = self.first.get(pid, (0.0, 0)), self.last.get(pid, (0.0, 0))
+            if k1 <= k0:
+                continue
+            name = kind if kind != "module" else ("pitch_module" if index is not None and index % 2 else
+                                                  "active_module")
+            per[name].append((c1 - c0) / (k1 - k0))
+        (w0, t0), (w1, t1) = self.wall if len(self.wall) == 2 else ((0.0, 0), (0.0, 0))
+        return {"cpu_ms_per_tick": {k: (round(1e3 * sum(v) / len(v), 3) if v else None) for k, v in per.items()},
+                "wall_ms_per_tick": round(1e3 * (w1 - w0) / (t1 - t0), 3) if t1 > t0 else None,
+                "processes": {k: len(v) for k, v in per.items()},
+                "hops_per_tick": max(len(h) for h in LOCKSTEP_HOPS.values()),
+                "hops": {k: list(v) for k, v in LOCKSTEP_HOPS.items()}}
+
+
+def _children(pid: int) -> list[int]:
+    """Direct children of ``pid`` (/proc/<pid>/task/*/children)."""
+    out: list[int] = []
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/children") as f:
+                out += [int(x) for x in f.read().split()]
+        except (OSError, ValueError):
+            continue
+    return out
 
 
 # -- tables ---------------------------------------------------------------------------
@@ -471,6 +567,14 @@ def markdown(result: dict) -> str:
                   f"{ls['distributed']['realtime_factor']:.2f} | {ls['load_before'][0]:.1f} |",
                   f"| in-process | {ls['modules']} | {ls['sim_s']:.1f} | {ls['in_process']['wall_s']:.1f} | "
                   f"{ls['in_process']['realtime_factor']:.2f} | {ls['load_after'][0]:.1f} |"]
+        cp = ls.get("critical_path")
+        if cp:
+            cpu = cp["cpu_ms_per_tick"]
+            lines += ["", "| lockstep critical path | world | head | active module | pitch module | hops per tick |"
+                      " wall ms per tick |", "|---|---|---|---|---|---|---|",
+                      f"| CPU ms per tick | {_f(cpu['world'], '{:.3f}')} | {_f(cpu['head'], '{:.3f}')} | "
+                      f"{_f(cpu['active_module'], '{:.3f}')} | {_f(cpu['pitch_module'], '{:.3f}')} | "
+                      f"{cp['hops_per_tick']} | {_f(cp['wall_ms_per_tick'])} |"]
     return "\n".join(lines)
 
 
