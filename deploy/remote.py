@@ -24,7 +24,7 @@ from deploy.render import Rendered
 
 OPS = Path(__file__).with_name("ops.py")
 HOSTCTL = Path(__file__).with_name("hostctl.py")
-BASE_REQUIREMENTS = ("eclipse-zenoh", "msgpack", "numpy")
+BASE_REQUIREMENTS = ("eclipse-zenoh", "msgpack", "msgspec", "numpy")  # pyproject.toml's dependencies
 
 
 class RemoteError(RuntimeError):

@@ -4,7 +4,7 @@
 untracked, not ignored ones) copied to a clean directory, so a build never
 picks up ``build/``, ``.venv`` or another checkout's leftovers, and never
 writes into the work tree. ``wheelhouse`` fetches the base dependencies only
-(eclipse-zenoh, msgpack, numpy: no PyBullet, no plotting) with ``pip
+(eclipse-zenoh, msgpack, msgspec, numpy: no PyBullet, no plotting) with ``pip
 download`` (and pip's own wheel, which the hosts run pip from), optionally for another platform (e.g. ``manylinux2014_aarch64``
 and ``--python-version 3.11`` for ARM module computers). Both need the
 package index; the robot's hosts never do: pip installs there from the copied

@@ -358,3 +358,18 @@ def test_every_host_gets_the_tcp_settings_and_hostctl_applies_them(tmp_path):
     got = hostctl.apply_sysctls(hostctl.Host(str(root)), systemd=True, proc_sys=str(proc),
                                 sysctl_dir=str(tmp_path / "missing"))
     assert "net.ipv4.tcp_rto_min_us" in got["applied"] and f"{tmp_path / 'missing'}/90-snake-tcp.conf" in got["refused"]
+
+
+def test_the_wheelhouse_carries_every_base_dependency_of_the_package():
+    import re
+    from pathlib import Path
+
+    from deploy.remote import BASE_REQUIREMENTS
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    project = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())["project"]
+    names = {re.split(r"[<>=!~ ;\[]", dep, maxsplit=1)[0] for dep in project["dependencies"]}
+    assert set(BASE_REQUIREMENTS) == names
