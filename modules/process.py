@@ -44,7 +44,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 from head_planner.core.cpg import NeighborPhase as CoreNeighbor
 from head_planner.core.joints import DEFAULT_MODULES
@@ -60,7 +60,7 @@ from transport.messages import TORQUE_LIMIT, TWO_PI, CpgFeedback, ModuleFeedback
 from transport.rejections import RejectionCounter
 from transport.runtime import RateMeter, StopFlag, log_event, setup_logging
 from transport.messages import INCARNATION, encode, replace as replace_message
-from transport.staleness import Baselines
+from transport.staleness import GATE_QUIET, Baselines
 from transport.session import ConfigError, Decoder, add_config_arguments, close_session, config_from_args, \
     declare_control_publisher, open_raw_session
 
@@ -99,8 +99,8 @@ class Received:
         self.shapes[msg.tick] = (msg, now)
         if len(self.shapes) > _KEEP_TICKS:
             del self.shapes[min(self.shapes)]
-        if self.newest_shape is None or msg.tick >= self.newest_shape[0].tick:
-            self.newest_shape = (msg, now)  # newest tick (lockstep), newest arrival (realtime: tick 0)
+        if _newer(msg, now, self.newest_shape, (msg.sender, msg.inc), lambda old: (old.sender, old.inc)):
+            self.newest_shape = (msg, now)
         return changed
 
     def add_neighbor(self, msg: NeighborPhase, now: float) -> None:
@@ -108,9 +108,19 @@ class Received:
         by_tick[msg.tick] = (msg, now)
         if len(by_tick) > _KEEP_TICKS:
             del by_tick[min(by_tick)]
-        newest = self.newest_neighbor.get(msg.index)
-        if newest is None or msg.tick >= newest[0].tick:
+        if _newer(msg, now, self.newest_neighbor.get(msg.index), msg.inc, lambda old: old.inc):
             self.newest_neighbor[msg.index] = (msg, now)
+
+
+def _newer(msg: Any, now: float, newest: tuple[Any, float] | None, stream: object,
+           stream_of: Callable[[Any], object]) -> bool:
+    """Whether `msg` replaces the newest kept message: within one sender's stream the higher tick
+    (lockstep; realtime ticks are 0, so the later arrival), from another stream, or once the newest
+    is GATE_QUIET old, the later arrival. So no single message, whatever its tick, holds a
+    receiver off its live sender for longer than GATE_QUIET."""
+    if newest is None or stream != stream_of(newest[0]) or now - newest[1] > GATE_QUIET:
+        return True
+    return msg.tick >= newest[0].tick
 
 
 def core_neighbor(msg: NeighborPhase) -> CoreNeighbor:
