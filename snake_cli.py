@@ -15,12 +15,12 @@ DIST_NAME = "snake-shape-control"
 #: subcommand -> ("package.module:function", one-line description); `bench` has its own second level.
 COMMANDS: dict[str, tuple[str, str]] = {
     "shape": ("head_planner.shape_bench:main", "the controller alone against scripted pushes, no physics"),
-    "trial": ("deploy.launch:trial_main", "one simulated trial, in process or distributed (--mode)"),
-    "demo": ("deploy.demo:demo_main", "the distributed system in one command: a lockstep trial, 20 processes"),
+    "trial": ("deploy.launching.launch:trial_main", "one simulated trial, in process or distributed (--mode)"),
+    "demo": ("deploy.launching.demo:demo_main", "the distributed system in one command: a lockstep trial, 20 processes"),
     "module": ("modules.process:main", "one SEA module's process (read encoders, update, command the motor)"),
     "head": ("head_planner.process:main", "the head process: feedback in, shape state out"),
     "world": ("sim_world.process:main", "the PyBullet world standing in for the robot"),
-    "launch": ("deploy.launch:launch_main", "serve the hub, start and supervise a run's processes"),
+    "launch": ("deploy.launching.launch:launch_main", "serve the hub, start and supervise a run's processes"),
     "record": ("deploy.recording.record:main", "record a robot's key space into an MCAP file"),
     "replay": ("deploy.recording.replay:main", "republish a recording on a robot's key space"),
     "status": ("deploy.recording.status:main", "a live table of a running robot"),
@@ -32,9 +32,9 @@ BENCH_DESCRIPTION = "benchmarks (snake bench --help lists them)"
 BENCHES: dict[str, tuple[str, str]] = {
     "controller": ("head_planner.bench:main", "microseconds per head step and per module setpoint"),
     "world": ("sim_world.cli:bench_world_main", "real-time factor of one simulated trial, then where the time goes"),
-    "fig6": ("sim_world.bench_fig6:fig6_main", "the paper's peg-array comparison (Fig. 6)"),
-    "spacing": ("sim_world.bench_fig6:spacing_main", "cycles per metre against peg spacing, per lattice and controller"),
-    "tune": ("sim_world.tune:main", "an Optuna study of a controller's gains on the tuning seeds"),
+    "fig6": ("sim_world.bench.fig6:fig6_main", "the paper's peg-array comparison (Fig. 6)"),
+    "spacing": ("sim_world.bench.fig6:spacing_main", "cycles per metre against peg spacing, per lattice and controller"),
+    "tune": ("sim_world.bench.tune:main", "an Optuna study of a controller's gains on the tuning seeds"),
     "loop": ("deploy.loopbench.bench:loop_main", "the distributed loop's latency, misses, CPU and memory"),
     "scale": ("deploy.loopbench.bench:scale_main", "more module processes: the loop's rates and lockstep throughput"),
     "messages": ("transport.bench:main", "strict decode and encode of every message type against a bare msgpack unpackb"),

@@ -1,6 +1,6 @@
 """Per-host files rendered from the inventory and the process graph: Zenoh configs, ACL, units, manifest.
 
-The commands come from ``deploy.graph.build_graph`` (the graph `snake launch`
+The commands come from ``deploy.launching.graph.build_graph`` (the graph `snake launch`
 runs): the head node and the module nodes, in realtime mode, without the world
 (a robot has motors, not a simulator). Deploy adds only where each process
 finds its session config (``--config``, ``--zenoh-mode client``).
@@ -30,7 +30,7 @@ from typing import Any
 
 from deploy import certs as certs_mod
 from deploy import tcp_tuning
-from deploy.graph import RunOptions, build_graph
+from deploy.launching.graph import RunOptions, build_graph
 from deploy.inventory import HostSpec, Inventory
 from head_planner.body import joint_arc_lengths
 from transport import keys

@@ -1,4 +1,4 @@
-"""The in-process trial's flags and runs: `snake trial` (deploy.launch adds --mode), `snake bench world`."""
+"""The in-process trial's flags and runs: `snake trial` (deploy.launching.launch adds --mode), `snake bench world`."""
 from __future__ import annotations
 
 import argparse

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_world.bench_fig6 import (Job, Progress, board_config, bootstrap_mean_ci, fig6_main, least_successes,
+from sim_world.bench.fig6 import (Job, Progress, board_config, bootstrap_mean_ci, fig6_main, least_successes,
                                   markdown_table, paired_ratio_ci, standard_error, summarize, targets,
                                   targets_table, wilson_interval)
 
@@ -181,7 +181,7 @@ def test_nan_free_table_for_one_trial():
 
 
 def test_a_board_variant_is_set_field_by_field_and_bad_settings_are_refused():
-    from sim_world.bench_fig6 import board_config, parse_settings
+    from sim_world.bench.fig6 import board_config, parse_settings
 
     pegs, world = parse_settings(["pegs.spacing=0.2", "world.mu_peg=0.1", "pegs.kind=hex"])
     assert pegs == {"spacing": 0.2, "kind": "hex"} and world == {"mu_peg": 0.1}

@@ -114,7 +114,7 @@ class _Tty(io.StringIO):
 
 @pytest.mark.parametrize("tty", [False, True])
 def test_demo_progress_is_redrawn_only_on_a_terminal(tty):
-    from deploy.demo import ProgressPrinter
+    from deploy.launching.demo import ProgressPrinter
 
     clock = iter(range(0, 100)).__next__
     stream = _Tty() if tty else io.StringIO()
@@ -132,7 +132,7 @@ def test_demo_progress_is_redrawn_only_on_a_terminal(tty):
 
 
 def test_launch_status_lines_are_plain_off_a_terminal(capsys):
-    from deploy.launch import _show
+    from deploy.launching.launch import _show
 
     _show("status", tty=False)
     _show("status", tty=True)

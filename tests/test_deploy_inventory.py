@@ -125,8 +125,8 @@ def test_rendered_hosts_get_endpoints_index_arc_length_rates_and_deadlines():
 
 
 def test_units_carry_the_process_graph_commands():
-    """The module unit is the graph's module node (deploy/graph.py), plus only the session flags."""
-    from deploy.graph import RunOptions, build_graph
+    """The module unit is the graph's module node (deploy/launching/graph.py), plus only the session flags."""
+    from deploy.launching.graph import RunOptions, build_graph
     inv = parse(GOOD, "robot.toml", Path("/tmp"))
     unit = hostctl.parse_unit(render_all(inv)["m0"].files["units/snake-module@.service"])
     argv = hostctl.parse_exec(unit["Service"]["ExecStart"][0], "2")

@@ -72,8 +72,8 @@ def test_bad_stop_mode_or_deadlines_are_refused():
 
 
 class Msg:
-    def __init__(self, epoch, tick=0, sender="h"):
-        self.epoch, self.tick, self.sender = epoch, tick, sender
+    def __init__(self, epoch, tick=0, sender="h", inc=1):
+        self.epoch, self.tick, self.sender, self.inc = epoch, tick, sender, inc
 
 
 def test_modules_obey_only_the_highest_epoch():

@@ -51,7 +51,7 @@ from transport import keys, messages as m, rejections
 from transport.session import Decoder, RawSample
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAD_ID = "head"  # the launcher's head (deploy.graph)
+HEAD_ID = "head"  # the launcher's head (deploy.launching.graph)
 U64 = 2**64 - 1
 #: s: the system's rule, PROTOCOL.md "Restarts and extreme values": a legitimate sender is heard again within this
 RECOVERY = 0.5
@@ -436,7 +436,7 @@ def stopped_rejections(log: Path) -> dict:
 
 
 def expected_by_reader(report: dict, robot: str, n: int) -> dict[str, set]:
-    """Reasons each process must have counted: those of the keys it reads (deploy.graph's inputs)."""
+    """Reasons each process must have counted: those of the keys it reads (deploy.launching.graph's inputs)."""
     def reasons(pred) -> set:
         return {r for key, per in report["expected"].items() if pred(key) for r in per}
 

@@ -159,8 +159,8 @@ def test_the_guards_fail_on_a_bad_import(project):
     """Each rule, fed one bad import, reports it (the checks can fail)."""
     files, graph = project
     bad = {name: dict(edges) for name, edges in graph.items()}
-    bad["sim_world.trial"]["deploy.launch"] = 1  # inside a function or not: both are walked
-    assert deploy_imports(bad, files) == ["sim_world/trial.py:1 imports deploy.launch"]
+    bad["sim_world.trial"]["deploy.launching.launch"] = 1  # inside a function or not: both are walked
+    assert deploy_imports(bad, files) == ["sim_world/trial.py:1 imports deploy.launching.launch"]
     assert _cycle(_package_graph(bad)) is not None  # deploy imports sim_world already
     circle = {name: dict(edges) for name, edges in graph.items()}
     circle["transport.keys"]["transport.session"] = 1  # session imports keys
@@ -174,12 +174,12 @@ def test_the_parser_sees_function_level_and_relative_imports(tmp_path):
     pkg = tmp_path / "sim_world"
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
-    (pkg / "a.py").write_text("def f():\n    from deploy import launch\n    from . import b\n")
+    (pkg / "a.py").write_text("def f():\n    from deploy.launching import launch\n    from . import b\n")
     (pkg / "b.py").write_text("from .a import f\n")
     dep = tmp_path / "deploy"
     dep.mkdir()
     (dep / "__init__.py").write_text("")
-    known = {"sim_world", "sim_world.a", "sim_world.b", "deploy", "deploy.launch"}
+    known = {"sim_world", "sim_world.a", "sim_world.b", "deploy", "deploy.launching", "deploy.launching.launch"}
     got = _imports("sim_world.a", pkg / "a.py", known)
-    assert ("deploy.launch", 2) in got and ("sim_world.b", 3) in got
+    assert ("deploy.launching.launch", 2) in got and ("sim_world.b", 3) in got
     assert _imports("sim_world.b", pkg / "b.py", known) == [("sim_world.a", 1)]

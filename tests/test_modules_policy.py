@@ -1,7 +1,7 @@
 """The module's input-age policy, driven by hand (time is an argument)."""
 import math
 
-from deploy.graph import RunOptions, build_graph, from_json, to_json
+from deploy.launching.graph import RunOptions, build_graph, from_json, to_json
 from modules.policy import (
     PITCH_COMMAND_PERIOD, REOPEN_MAX_WAIT, RETURN_FOR, STEADY_FOR, Deadlines, ReopenWatch, hold_angle, module_status,
     pitch_command_due,

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from head_planner.controller import controller_params
-from sim_world.tune import (K_SPRING, LOOP_SHARE, SHAPE_RANGES, gains, main, overrides_from_params,
+from sim_world.bench.tune import (K_SPRING, LOOP_SHARE, SHAPE_RANGES, gains, main, overrides_from_params,
                             search_space, sqlite_parent, tuning_seeds)
 
 
@@ -120,7 +120,7 @@ def test_a_bad_gain_set_is_pruned_after_its_warm_up(monkeypatch):
     """The objective reports the running mean per batch; a gain set far above the median stops early."""
     import optuna
 
-    import sim_world.tune as tune
+    import sim_world.bench.tune as tune
 
     calls = []
 

@@ -39,8 +39,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from deploy.faultlab.netlab import Netlab, NetlabError, available
-from deploy.graph import ZENOH_RUNTIME
-from deploy.launch import raise_world_priority, signal_group, stop_groups
+from deploy.launching.graph import ZENOH_RUNTIME
+from deploy.launching.launch import raise_world_priority, signal_group, stop_groups
 from deploy.tcp_tuning import SYSCTLS
 from transport.args import run_argv
 

@@ -1,7 +1,7 @@
 """`snake bench loop` and `snake bench scale`: the distributed loop's latency, misses, CPU and memory.
 
 Each measured run starts a whole process graph on this machine, as `snake
-launch --mode realtime` does (deploy.graph.build_graph, deploy.launch.Supervisor,
+launch --mode realtime` does (deploy.launching.graph.build_graph, deploy.launching.launch.Supervisor,
 one process group per node, a hub session served here), waits until the
 world's clock runs with every process up (``--wait-for-all``), lets it settle
 for ``--warmup`` s and measures for ``--seconds`` s, then stops every group.
@@ -45,7 +45,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from deploy.launch import STAR_ABOVE
+from deploy.launching.launch import STAR_ABOVE
 from deploy.loopbench.probe import ENV as PROBE_ENV
 
 STOP_GRACE = 10.0  # s: the probes write their records after SIGTERM
@@ -214,7 +214,7 @@ class RunSpec:
 
 
 def _nodes(spec: RunSpec, probes: dict[str, Path]):
-    from deploy.graph import Node, RunOptions, ZENOH_RUNTIME, build_graph
+    from deploy.launching.graph import Node, RunOptions, ZENOH_RUNTIME, build_graph
 
     env = {"ZENOH_RUNTIME": ZENOH_RUNTIME}
     if spec.kind == "plain":
@@ -257,7 +257,7 @@ def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
     """Start the graph, wait for the world's first tick, measure, stop every group; the figures."""
     import zenoh
 
-    from deploy.launch import Supervisor
+    from deploy.launching.launch import Supervisor
     from transport.config import SessionSettings, build_config, free_tcp_endpoint
     from transport.runtime import parse_events
 
@@ -392,8 +392,8 @@ def _round(v, nd=3):
 # -- lockstep throughput ------------------------------------------------------------------
 def lockstep_throughput(modules: int, seed: int, duration: float, controller: str, log_dir: Path) -> dict:
     """Simulated s per wall s: the distributed lockstep trial (snake launch) and the in-process one."""
-    from deploy.graph import RunOptions
-    from deploy.launch import launch
+    from deploy.launching.graph import RunOptions
+    from deploy.launching.launch import launch
     from sim_world.params import RobotParams
     from sim_world.trial import TrialConfig, run_trial, start_phase
 

@@ -45,10 +45,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def recorder_node(options, path: Path):
-    """The launcher's recorder node for a run (deploy.graph.RunOptions), its options as metadata."""
+    """The launcher's recorder node for a run (deploy.launching.graph.RunOptions), its options as metadata."""
     from dataclasses import asdict
 
-    from deploy.graph import Node
+    from deploy.launching.graph import Node
 
     command = ("snake", "record", "--out", str(path), "--robot", options.robot, "--meta", json.dumps(asdict(options)))
     return Node("recorder", "tool", command, 0.0, ("**",), 0.0)

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_world.bench_fig6 import DEFAULT_BOARD, EVALUATION_SEED, Job, board_names, run_jobs, worker_pool
+from sim_world.bench.fig6 import DEFAULT_BOARD, EVALUATION_SEED, Job, board_names, run_jobs, worker_pool
 from sim_world.params import RobotParams
 
 K_SPRING = RobotParams().k_spring  # N·m/rad

@@ -12,8 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-from deploy.graph import RunOptions
-from deploy.launch import launch
+from deploy.launching.graph import RunOptions
+from deploy.launching.launch import launch
 
 DEMO_SEED = 1  # a tuning seed on which amp-wave-phase escapes the paper board in 18 s of sim
 DEMO_LIMIT = 30.0  # s of simulated time
@@ -70,7 +70,7 @@ def demo_main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     from sim_world.trial import start_phase
 
-    from deploy.launch import check_options
+    from deploy.launching.launch import check_options
 
     if not args.duration > 0:
         ap.error(f"--duration must be positive, got {args.duration}")

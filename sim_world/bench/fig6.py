@@ -525,7 +525,7 @@ def fig6_main(argv: list[str] | None = None) -> int:
         {"command": command, "board": args.board, "settings": args.set or [], "seeds": seeds, "duration": args.duration,
          "slip_free_cycles_per_meter": floor, "wall_time_s": wall, "rows": rows, "targets": found,
          "trials": [{k: v for k, v in r.items() if k != "pegs_xy"} for r in results]}, indent=1))
-    from sim_world.bench_plots import plot_best_controller, plot_fig6_bars, plot_trajectories
+    from sim_world.bench.plots import plot_best_controller, plot_fig6_bars, plot_trajectories
 
     plot_fig6_bars(rows, floor, args.out / "fig6.png", label)
     plot_trajectories(results, controllers, args.out / "trajectories.png")
@@ -581,7 +581,7 @@ def spacing_main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "spacing.json").write_text(json.dumps(
         [{k: v for k, v in r.items() if k not in ("pegs_xy", "trajectory")} for r in results], indent=1))
-    from sim_world.bench_plots import plot_spacing
+    from sim_world.bench.plots import plot_spacing
 
     plot_spacing(results, controllers, kinds, args.spacings, args.out / "spacing.png")
     (args.out / "table.md").write_text(spacing_table(results, controllers, kinds, args.spacings, seeds))

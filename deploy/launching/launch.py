@@ -31,7 +31,7 @@ from typing import Any
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from deploy.graph import Graph, Node, RunOptions, build_graph, to_json
+from deploy.launching.graph import Graph, Node, RunOptions, build_graph, to_json
 from transport.args import DEFAULT_CONTROLLER, TIME_MODES, json_object, positive
 
 STOP_GRACE = 5.0  # s between SIGTERM and SIGKILL

@@ -1,0 +1,1 @@
+"""The benches of the simulated trial: `snake bench fig6`, `spacing` and `tune`."""
