@@ -53,7 +53,7 @@ def test_the_highest_epoch_rules_until_its_head_falls_silent():
 
 
 def _shape(epoch: int, tick: int = 0):
-    return SimpleNamespace(epoch=epoch, tick=tick, sender=f"h{epoch}")
+    return SimpleNamespace(epoch=epoch, tick=tick, sender=f"h{epoch}", inc=epoch)
 
 
 def test_a_module_returns_to_the_live_head_once_the_foreign_one_is_silent():
