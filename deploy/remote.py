@@ -3,7 +3,7 @@
 pyinfra (SSH via paramiko, hosts in parallel, files checked by checksum before
 they are sent, ``--dry`` for a plan) does the remote work; this module only
 prepares what it is given: the rendered release files per host, the wheelhouse,
-the host's TLS files, and its data (``snake_*``, read by ``deploy/ops.py``).
+the host's TLS files, and its data (``snake_*``, read by ``deploy/host/ops.py``).
 """
 from __future__ import annotations
 
@@ -22,8 +22,8 @@ from pathlib import Path
 from deploy.inventory import Inventory
 from deploy.render import Rendered
 
-OPS = Path(__file__).with_name("ops.py")
-HOSTCTL = Path(__file__).with_name("hostctl.py")
+OPS = Path(__file__).with_name("host") / "ops.py"
+HOSTCTL = Path(__file__).with_name("host") / "hostctl.py"
 BASE_REQUIREMENTS = ("eclipse-zenoh", "msgpack", "msgspec", "numpy")  # pyproject.toml's dependencies
 
 
@@ -133,7 +133,7 @@ def _archive(path: Path, files: dict, marker: str, wheel: Path) -> None:
 
 def run(stage_dir: Path, inventory_py: Path, action: str, dry: bool = False, limit: list[str] | None = None,
         verbose: bool = False, timeout: float = 900.0, echo=None) -> subprocess.CompletedProcess:
-    """One pyinfra CLI run of deploy/ops.py with ``snake_action=action``."""
+    """One pyinfra CLI run of deploy/host/ops.py with ``snake_action=action``."""
     argv = [sys.executable, "-m", "pyinfra", str(inventory_py), str(OPS), "--data", f"snake_action={action}"]
     if dry:  # pyinfra's change detection, then stop: nothing is executed
         argv += ["--dry", "--diff"]

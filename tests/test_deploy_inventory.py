@@ -15,7 +15,8 @@ import pytest
 
 pytest.importorskip("cryptography", reason="snake deploy needs the deploy extra (pip install -e '.[deploy]')")
 
-from deploy import certs, hostctl  # noqa: E402
+from deploy import certs  # noqa: E402
+from deploy.host import hostctl  # noqa: E402
 from deploy.health import expected, judge  # noqa: E402
 from deploy.inventory import InventoryError, load, parse  # noqa: E402
 from deploy.render import access_control, exec_line, identities, render_all  # noqa: E402

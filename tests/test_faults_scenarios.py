@@ -88,10 +88,10 @@ def test_partitioned_head_is_replaced_and_never_obeyed_again(tmp_path):
 
 
 def test_head_alone_then_world_killed_modules_safe_stop_limp(tmp_path):
-    # the world dies 3 s after the head: at 2 s after their last broadcast the modules reopen their
-    # sessions (the head is gone, the encoders still come), and a module busy closing its old
-    # session as the world dies would log its stale encoders only once that is done
-    row = run(tmp_path, "limp", Fault("head_kill", 2.0), Fault("world_kill", 5.0), safe_stop="limp", duration=7.0)
+    # the world dies 1.5 s after the head, before the modules' session reopen (2 s after their last
+    # broadcast, the head gone and the encoders still coming): a module busy closing its old session
+    # logs its stale encoders only once that is done, which a loaded machine can take seconds over
+    row = run(tmp_path, "limp", Fault("head_kill", 2.0), Fault("world_kill", 3.5), safe_stop="limp", duration=6.0)
     head, world = fault(row, "head_kill"), fault(row, "world_kill")
     assert head["detection_ms"] is not None and head["detection_ms"] <= 250, head  # dead reckoning begins
     # dead reckoning for the 0.25 s grace after the last broadcast each module got, then the safe

@@ -408,6 +408,8 @@ class LabRun:
         deadline = t0 + self.sc.duration * 3 + 30.0  # realtime skips ticks under load: sim < wall
         while world.popen.poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
+        if world.killed:  # the rest of the robot gets the scenario's time to notice and stop
+            time.sleep(max(0.0, t0 + self.sc.duration - time.monotonic()))
         if any(f.kind == "loss" for f in self.sc.faults):
             self.loss(0)
 

@@ -1,4 +1,4 @@
-"""The pyinfra deploy that `snake deploy` runs (``pyinfra INVENTORY deploy/ops.py``); not imported otherwise.
+"""The pyinfra deploy that `snake deploy` runs (``pyinfra INVENTORY deploy/host/ops.py``); not imported otherwise.
 
 Every host's data (``snake_*``, written by :mod:`deploy.remote`) says what to do:
 
