@@ -46,7 +46,7 @@ class Inbox:
     def subscribe(self, key: str, tag: str, remote_only: bool = False) -> None:
         """Deliver every sample of ``key`` (may be a wildcard) tagged ``tag``.
 
-        ``remote_only``: not this session's own publications (a head listening for other heads).
+        ``remote_only``: not the publications of the inbox's own session (a head listening for other heads).
         """
         put, size, cap, limit = self._queue.put, self._queue.qsize, self.capacity, self.max_bytes
 
