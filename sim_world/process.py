@@ -38,10 +38,9 @@ from transport import keys
 from transport.args import add_run_arguments, positive
 from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
-from transport.messages import ClockTick, EncoderReading, MotorCommand
+from transport.messages import INCARNATION, JOINT_LIMIT, ClockTick, EncoderReading, MotorCommand, encode
 from transport.rejections import RejectionCounter
 from transport.runtime import FixedRate, StopFlag, log_event, setup_logging
-from transport.messages import INCARNATION, encode
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
     declare_control_publisher, open_session
 
@@ -129,8 +128,12 @@ class WorldLink:
 
 
 def apply(command: np.ndarray, msg: MotorCommand, output_angle: float) -> None:
-    """A module's command into the world's command vector: position/hold track it, limp follows the joint."""
-    command[msg.index] = output_angle if msg.mode == "limp" else msg.motor_angle
+    """A module's command into the world's command vector: position/hold track it, limp follows the
+    joint (within the joint limit: a pushed joint can sit a little past it)."""
+    if msg.mode == "limp":
+        command[msg.index] = min(max(output_angle, -JOINT_LIMIT), JOINT_LIMIT)
+    else:
+        command[msg.index] = msg.motor_angle
 
 
 def held_start_pose(command: np.ndarray | None, enc) -> np.ndarray:
