@@ -44,7 +44,7 @@ def test_a_module_cut_off_from_the_head_alone_rejoins_after_the_cut(tmp_path):
 def test_module_killed_frozen_partitioned_is_dropped_and_rejoins(tmp_path):
     row = run(tmp_path, "modules",
               Fault("kill_restart", 2.0, 1.0, target=2), Fault("freeze", 4.5, 2.0, target=4),
-              Fault("partition", 8.0, 2.0, target=0), duration=12.0)
+              Fault("partition", 8.0, 2.0, target=0), duration=15.0)
     kill, freeze, cut = fault(row, "kill_restart"), fault(row, "freeze"), fault(row, "partition")
     # targets: detection <= 100 ms (asserted with margin), rejoin <= 1 s
     assert kill["detection_ms"] is not None and kill["detection_ms"] <= 250, kill
@@ -54,7 +54,8 @@ def test_module_killed_frozen_partitioned_is_dropped_and_rejoins(tmp_path):
     assert kill["recovery_ms"] is not None and kill["recovery_ms"] <= 2500, kill
     assert freeze["recovery_ms"] is not None and freeze["recovery_ms"] <= 2500, freeze
     # after a partition longer than the lease Zenoh's links usually come back in 0.1-0.4 s; when they
-    # do not, the module reopens its session once one input has been silent for 2 s (docs/faults.md)
+    # do not, the module reopens its session once one input has been silent for 2 s (docs/faults.md):
+    # the run goes on 5 s past the partition, so that path has the time to show
     assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut
     # the resumed module acted on fresh data only: no position command from old encoders reached the world
     assert freeze["resumed_logged"]

@@ -88,7 +88,7 @@ def test_lockstep_robot_returns_to_its_head_after_a_foreign_head_goes_silent(tmp
 
     robot, hub, n = "watchdog", free_tcp_endpoint(), 6
     logs, result = tmp_path / "logs", tmp_path / "result.json"
-    launcher = start("launch", "--modules", str(n), "--duration", "12", "--seed", "1", "--robot", robot,
+    launcher = start("launch", "--modules", str(n), "--duration", "20", "--seed", "1", "--robot", robot,
                      "--hub", hub, "--json", str(result), "--log-dir", str(logs), "--no-stop-on-escape")
     rogue = None
     try:
