@@ -18,12 +18,13 @@ Faults (realtime; docs/faults.md): a module leaves the shape force (NaN torque) 
 soon as its token is gone or its newest feedback is older than
 ``--feedback-timeout``, judged from the sender's stamp (a backlog read after
 a freeze is old, not fresh); it rejoins after ``--rejoin-after`` s of unbroken
-fresh feedback. ``--standby`` starts a standby head: it follows the highest
-epoch's broadcasts and, when that head's token vanishes or its broadcast is
-older than ``--takeover-after``, takes over from the last state it heard
-(dead-reckoned to now, head_planner.shape_state.advance_state) with the next
-epoch. A head that hears a higher epoch than its own steps down and follows.
-Every such change is an ``EVENT`` line in the log.
+fresh feedback. ``--standby`` starts a standby head: it follows the other heads'
+broadcast streams and, when none of them speaks any more (the one that spoke last has
+lost its token, or every one is older than ``--takeover-after``), takes over from the
+newest state it heard (dead-reckoned to now, head_planner.shape_state.advance_state)
+with the next epoch above the live ones. An active head that hears a higher epoch's
+stream speak steps down and follows. Streams silent for 0.4 s are forgotten
+(head_planner.rivals). Every such change is an ``EVENT`` line in the log.
 
 The head watches its robot (both modes, while active; ``watch_robot``): a module whose
 feedback says it follows another epoch (``shape_epoch`` not the head's own), or whose
@@ -50,6 +51,7 @@ from head_planner.core.joints import DEFAULT_MODULES
 from head_planner.core.params import CPGParams, ShapeParams
 from head_planner.core.presets import WireRange, controller_params
 from head_planner.cpg_central import central_feedback_step
+from head_planner import rivals
 from head_planner.head import head_step
 from head_planner.shape_state import ShapeState, advance_state, initial_shape_state
 from head_planner.windows import windows_on_body
@@ -67,7 +69,6 @@ from transport.session import ConfigError, Decoder, add_config_arguments, config
 
 FEEDBACK, CLOCK, SHAPE = "feedback", "clock", "shape"
 STATUS_PERIOD = 0.1  # s
-TOKEN_WITNESS_AGE = 0.5  # s: a standby trusts a vanished head token only if it heard the modules this recently
 SILENT_AFTER = 1.0  # s: a module whose feedback is this old has stopped answering (watch_robot)
 
 
@@ -218,9 +219,7 @@ class HeadProcess:
         self.delays = Baselines()
         self.freshness: dict[int, Staleness] = {}  # active module -> freshness of its feedback
         self.used: frozenset[int] = frozenset()  # active modules whose torque is in the shape force
-        self.leader: tuple[messages.ShapeState | messages.CpgFeedback, float] | None = None  # (msg, effective arrival) newest broadcast of the highest other epoch
-        self.top_epoch = -1  # highest epoch heard from another head
-        self.top_heard = 0  # broadcasts heard at top_epoch: one alone (a stray or forged message) is no rival
+        self.heads = rivals.Heads()  # the other heads' broadcast streams (head_planner.rivals)
         self.shape_pub = declare_control_publisher(session, self.broadcast_key())
         self.status_pub = declare_status_publisher(session, keys.head_status(self.robot))
         self.seq = {"shape": 0, "status": 0}
@@ -293,17 +292,12 @@ class HeadProcess:
         return got
 
     def hear_head(self, msg: messages.ShapeState | messages.CpgFeedback, now: float) -> None:
-        """Another head's broadcast: keep the newest of the highest epoch."""
+        """Another head's broadcast, kept in its stream; a higher epoch than any live one is logged."""
         at = self.delays.arrival(("head", msg.sender, msg.inc), msg.stamp, now)
-        if msg.epoch == self.top_epoch:
-            self.top_heard += 1
-        if msg.epoch > self.top_epoch:
-            self.top_epoch, self.top_heard = msg.epoch, 1
+        if msg.epoch > rivals.top_epoch(self.heads, now):
             log_event(self.log, "heard_epoch", now, epoch=msg.epoch, sender=msg.sender, own=self.epoch,
                       active=self.active)
-            self.leader = None
-        if msg.epoch == self.top_epoch and (self.leader is None or at >= self.leader[1]):
-            self.leader = (msg, at)
+        self.heads = rivals.hear(self.heads, msg, at, now)
 
     def in_force(self, now: float) -> frozenset[int]:
         """Active modules whose torque enters the shape force now: token present, feedback fresh."""
@@ -325,35 +319,18 @@ class HeadProcess:
         return used
 
     def takeover_reason(self, now: float) -> str | None:
-        """Why a standby should take over now, or None.
-
-        The followed head's token is gone, or its broadcast is older than
-        ``--takeover-after`` while most witness modules' feedback is fresh:
-        a standby that hears neither the head nor the modules is the one cut
-        off, and must not start a rival head in its island (split brain).
-        """
-        if self.leader is None:
-            return None
-        msg, at = self.leader
-        limit = self.args.takeover_after
-
-        def reaches_robot(within: float) -> bool:
-            fresh = sum(1 for m in self.witnesses() if m in self.last_feedback
-                        and now - self.last_feedback[m][1] <= within)
-            return 2 * fresh > len(self.witnesses())
-
-        presence = self.watcher.presence("head", msg.sender)
-        # a token goes with the lease (>= 1 s) when we are the one cut off: by then our witnesses are older
-        if presence is not None and not presence.alive and reaches_robot(TOKEN_WITNESS_AGE):
-            return "token"
-        if now - at > limit and reaches_robot(limit):
-            return "age"
-        return None
+        """Why a standby should take over now, or None (head_planner.rivals.takeover_reason)."""
+        gone = frozenset(s.msg.sender for s in self.heads.streams.values()
+                         if (p := self.watcher.presence("head", s.msg.sender)) is not None and not p.alive)
+        ages = rivals.witness_ages({m: at for m, (_, at) in self.last_feedback.items()}, self.witnesses(), now)
+        return rivals.takeover_reason(self.heads, now, self.args.takeover_after, gone, ages)
 
     def take_over(self, reason: str, now: float) -> None:
-        """Continue from the last state heard, dead-reckoned to now, with the next epoch."""
-        assert self.leader is not None, "a takeover follows a head it heard (takeover_reason)"
-        msg, at = self.leader
+        """Continue from the newest broadcast heard, dead-reckoned to now, with the next live epoch."""
+        last = rivals.newest(self.heads, now)
+        assert last is not None, "a takeover follows a head it heard (takeover_reason)"
+        msg, at = last.msg, last.at
+        assert isinstance(msg, (messages.ShapeState, messages.CpgFeedback)), "the heads' key carries broadcasts"
         t = msg.t + (now - at)
         if isinstance(msg, messages.CpgFeedback):
             self.state = HeadState(t, central=wire.central_feedback(msg))
@@ -361,16 +338,19 @@ class HeadProcess:
             assert isinstance(self.spec.params, ShapeParams), "a shape broadcast is followed by a shape-based head"
             self.state = HeadState(t, shape=advance_state(wire.shape_state(msg), self.spec.params, t))
         old = self.epoch
-        self.epoch = min(max(self.epoch, self.top_epoch) + 1, UINT64_MAX)  # saturates: never past the wire's range
+        self.epoch = rivals.claim(self.epoch, self.heads, now)
         self.set_role(True)
         self.freshness.clear()
         self.used = frozenset()
         log_event(self.log, "takeover", now, epoch=self.epoch, previous_epoch=old, sender=self.sender,
                   followed=msg.sender, followed_epoch=msg.epoch, reason=reason, shape_age=now - at)
 
-    def step_down(self, now: float) -> None:
-        assert self.leader is not None, "a head steps down for the higher epoch it heard (hear_head)"
-        msg = self.leader[0]
+    def rival(self, now: float) -> rivals.Stream | None:
+        """A head of a higher epoch that still speaks, heard more than once (head_planner.rivals.rival)."""
+        return rivals.rival(self.heads, self.epoch, now, self.args.takeover_after)
+
+    def step_down(self, by: rivals.Stream, now: float) -> None:
+        msg = by.msg
         log_event(self.log, "step_down", now, epoch=self.epoch, higher_epoch=msg.epoch, by=msg.sender)
         self.set_role(False)
         self.used = frozenset()
@@ -552,8 +532,8 @@ class RealtimeHead:
             log_event(h.log, "resumed", now, gap=late)
         h.collect(0.0)
         self.now = now = time.monotonic()
-        if h.active and h.top_epoch > h.epoch and h.top_heard >= 2:
-            h.step_down(now)
+        if h.active and (by := h.rival(now)) is not None:
+            h.step_down(by, now)
         if not h.active:
             # after our own stall, what the others sent may still be on its way: judge next tick
             reason = h.takeover_reason(now) if late < 2 * spec.dt else None

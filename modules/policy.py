@@ -36,7 +36,9 @@ class Deadlines:
     shape_late: float = 0.0075  # older than this: dead reckoning (LATE_PERIODS at 200 Hz)
     shape_grace: float = 0.25  # dead reckoning this long, then safe stop
     encoder_timeout: float = 0.05  # encoders older than this: safe stop
-    epoch_silence: float = 1.0  # the followed epoch's head silent this long: obey a live lower epoch
+    # the followed epoch's head silent this long: obey a live lower epoch; above shape_grace (a late
+    # broadcast is not a lost head), below the 0.5 s in which a forged epoch may hold a module
+    epoch_silence: float = 0.4
 
 
 #: what a module does with a head's broadcast (epoch_to_follow)
