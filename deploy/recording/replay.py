@@ -15,7 +15,8 @@ run's flags on a spare robot name, then::
 
 ``--wait-for head`` (implied by ``--follow-head``) waits for the head's token before the
 first message. ``--follow-head`` paces a lockstep recording by the live head instead of
-the clock: a ModuleFeedback of tick k goes out only once the head has broadcast tick k,
+the clock: a ModuleFeedback of tick k goes out only once the head has broadcast tick k
+(a ShapeState on head/shape, or for the CPG controllers a CpgFeedback on head/cpg),
 as the modules answered in the run, so a head that is slower or faster than the original
 still gets the same input sequence and (being deterministic) makes the same broadcasts.
 It also sends the recording in tick order (the recorder's arrival order mixes links).
@@ -56,6 +57,13 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--startup-timeout", type=positive, default=30.0)
     add_config_arguments(ap, mode_flag="--zenoh-mode")
     return ap
+
+
+def head_broadcast_keys(robot: str) -> tuple[str, str]:
+    """The keys a head broadcasts its ticks on: head/shape (shape-based) and head/cpg (CPGs)."""
+    from transport import keys
+
+    return keys.head_shape(robot), keys.head_cpg(robot)
 
 
 def target_key(topic: str, source_robot: str, robot: str) -> str:
@@ -111,8 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with open_session(conf) as session:
             token = session.liveliness().declare_token(keys.alive(args.robot, "tool", "replay"))
-            shape_sub = session.declare_subscriber(keys.head_shape(args.robot), on_shape,
-                                                   allowed_origin=zenoh.Locality.REMOTE) if args.follow_head else None
+            head_subs = [session.declare_subscriber(key, on_shape, allowed_origin=zenoh.Locality.REMOTE)
+                         for key in head_broadcast_keys(args.robot)] if args.follow_head else []
             if args.follow_head or args.wait_for == "head":
                 if not _wait_token(session, keys.all_alive(args.robot, "head"), args.startup_timeout, stop):
                     print("snake replay: no head came up", file=sys.stderr)
@@ -158,8 +166,8 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(0.1)  # let the last messages leave before the session closes
             for pub in pubs.values():
                 pub.undeclare()
-            if shape_sub is not None:
-                shape_sub.undeclare()
+            for sub in head_subs:
+                sub.undeclare()
             token.undeclare()
     except ConfigError as err:
         print(f"snake replay: error: {err}", file=sys.stderr)

@@ -3,8 +3,9 @@
 Per module: up/stale/down (liveliness token, and feedback younger than ``--stale-after``),
 its status (ok, dead_reckoning, safe_stop, ...), loop rate, data age, torque, setpoint and
 the head epoch it obeys. The head: id, epoch, active, time, window count, degraded,
-rejections, and the shape parameters of its newest broadcast (A_j, omega_s,j of the windows on
-the body, Omega_t and its deviation). Refreshes every ``--interval`` s; ``--once`` prints one
+rejections, and its newest broadcast: a shape-based head's ShapeState on head/shape (A_j,
+omega_s,j of the windows on the body, Omega_t and its deviation), or a CPG head's CpgFeedback
+on head/cpg (the offset epsilon, its rate and the mean signed torque). Refreshes every ``--interval`` s; ``--once`` prints one
 snapshot after ``--settle`` s of listening and exits; ``--json`` prints one JSON object per
 snapshot instead of the table (for scripts and tests).
 
@@ -45,7 +46,7 @@ class StatusModel:
     def __init__(self, session, robot: str, n_modules: int | None, stale_after: float):
         from transport import keys
         from transport.liveliness import LivelinessWatcher
-        from transport.messages import HeadStatus, ModuleFeedback, ShapeState
+        from transport.messages import CpgFeedback, HeadStatus, ModuleFeedback, ShapeState
         from transport.session import Decoded, Decoder, latest_per_key_subscriber, latest_value_subscriber
 
         self.robot, self.n, self.stale_after = robot, n_modules, stale_after
@@ -56,9 +57,12 @@ class StatusModel:
                                    Decoder(robot, HeadStatus, check_replay=False))
         self.head_shape = Decoded(latest_value_subscriber(session, keys.head_shape(robot)),
                                   Decoder(robot, ShapeState, check_replay=False))
+        self.head_cpg = Decoded(latest_value_subscriber(session, keys.head_cpg(robot)),
+                                Decoder(robot, CpgFeedback, check_replay=False))
         self.modules: dict[int, tuple] = {}  # index -> (feedback, when a new seq was last seen)
         self.status: tuple[Any, float] | None = None  # (HeadStatus, seen)
         self.shape: tuple[Any, float] | None = None  # (ShapeState, seen)
+        self.cpg: tuple[Any, float] | None = None  # (CpgFeedback, seen)
 
     def poll(self, now: float) -> None:
         self.watcher.poll(now)
@@ -72,6 +76,9 @@ class StatusModel:
         got = self.head_shape.latest(now)
         if got is not None:
             self.shape = (got, now)
+        got = self.head_cpg.latest(now)
+        if got is not None:
+            self.cpg = (got, now)
 
     def snapshot(self, now: float) -> dict:
 
@@ -110,12 +117,18 @@ class StatusModel:
                      "amplitude": [ss.amplitude[j] for j in on], "omega_s": [ss.omega_s[j] for j in on],
                      "edges": [ss.edges[j] for j in on] + ([ss.edges[on[-1] + 1]] if on else []),
                      "age_s": now - seen}
+        cpg = None
+        if self.cpg is not None:
+            cf, seen = self.cpg
+            cpg = {"sender": cf.sender, "epoch": cf.epoch, "t": cf.t, "tick": cf.tick, "cpg_offset": cf.cpg_offset,
+                   "cpg_offset_rate": cf.cpg_offset_rate, "mean_signed_torque": cf.mean_signed_torque,
+                   "age_s": now - seen}
         return {"robot": self.robot, "wall": time.time(), "modules": rows, "processes": others,
-                "head": head, "shape": shape,
+                "head": head, "shape": shape, "cpg": cpg,
                 "up": sum(r["state"] == "up" for r in rows), "down": [r["index"] for r in rows if r["state"] == "down"]}
 
     def close(self) -> None:
-        for x in (self.feedback, self.head_status, self.head_shape, self.watcher):
+        for x in (self.feedback, self.head_status, self.head_shape, self.head_cpg, self.watcher):
             x.close()
 
 
@@ -141,6 +154,10 @@ def render(snap: dict) -> str:
                      f"Ωt-ωT·t {s['phase_deviation']:+.3f} rad  windows on body {s['windows_on_body']}")
         lines.append("  A_j  " + " ".join(f"{a:.3f}" for a in s["amplitude"]))
         lines.append("  ωs_j " + " ".join(f"{w:.3f}" for w in s["omega_s"]))
+    c = snap.get("cpg")
+    if c:
+        lines.append(f"cpg tick {c['tick']}  ε {c['cpg_offset']:+.3f} rad  dε/dt {c['cpg_offset_rate']:+.3f} rad/s  "
+                     f"mean τ·sign(θ) {c['mean_signed_torque']:+.3f} N·m")
     lines.append(f"{'mod':>4} {'state':<6} {'status':<15} {'loop Hz':>8} {'age ms':>7} {'torque':>8} "
                  f"{'setpoint':>9} {'epoch':>5}")
     for r in snap["modules"]:
