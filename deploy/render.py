@@ -13,8 +13,8 @@ multicast or gossip scouting, endpoints always named. Mutual TLS: every link
 presents a certificate of the robot CA, and the router's ACL matches the
 certificate's common name (``<robot>-<host>``):
 
-- the head host may publish ``head/shape`` and ``head/status`` and hold the
-  ``alive/head/*`` and ``alive/standby/*`` tokens;
+- the head host (and the standby's) may publish ``head/shape``, ``head/cpg`` and
+  ``head/status`` and hold the ``alive/head/*`` and ``alive/standby/*`` tokens;
 - a module host may publish ``module/<i>/{feedback,command,neighbor}`` and hold
   ``alive/module/<i>`` for the indices it runs, nothing else;
 - the operator (``snake deploy status``) may only subscribe and query liveliness;
