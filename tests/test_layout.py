@@ -6,7 +6,9 @@
 - The top-level packages import each other without a loop.
 - Inside the project no two files import each other in a circle, directly or
   through others. Every import counts here, the ones inside functions too: a
-  lazy import still ties the two files together.
+  lazy import still ties the two files together. So does a dynamic import of a
+  string literal (``importlib.import_module("...")``, ``import_module`` taken
+  from importlib, ``__import__("...")``); a name computed at run time is not seen.
 - The controller core (head_planner.core) imports nothing of the project but
   itself, and a module (modules/) takes from head_planner only the core.
 """
@@ -37,14 +39,67 @@ def _files(root: Path) -> dict[str, Path]:
             if "__pycache__" not in p.parts}
 
 
+def _literal(node: ast.expr | None) -> str | None:
+    return node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else None
+
+
+def _resolve(relative: str, package: str) -> str:
+    """importlib's resolution of ``relative`` (leading dots) against the package ``package``."""
+    level = len(relative) - len(relative.lstrip("."))
+    base = package.rsplit(".", level - 1)[0] if level > 1 else package
+    rest = relative[level:]
+    return f"{base}.{rest}" if rest else base
+
+
+def _dynamic_targets(node: ast.Call, package: str, is_import_module) -> list[str]:
+    """Modules a call imports by a string literal: import_module(name[, package]) or
+    __import__(name[, globals, locals, fromlist, level]); [] for anything else."""
+    args = {**dict(enumerate(node.args)), **{k.arg: k.value for k in node.keywords if k.arg}}
+    if is_import_module(node.func):
+        target = _literal(args.get(0, args.get("name")))
+        if target is None:
+            return []
+        if target.startswith("."):
+            anchor = _literal(args.get(1, args.get("package")))
+            target = _resolve(target, anchor if anchor is not None else package)
+        return [target]
+    if isinstance(node.func, ast.Name) and node.func.id == "__import__":
+        target = _literal(args.get(0, args.get("name")))
+        if target is None:
+            return []
+        level = args.get(4, args.get("level"))
+        if isinstance(level, ast.Constant) and isinstance(level.value, int) and level.value > 0:
+            target = _resolve("." * level.value + target, package)
+        fromlist = args.get(3, args.get("fromlist"))
+        subs = [v for v in (_literal(e) for e in fromlist.elts) if v] \
+            if isinstance(fromlist, (ast.List, ast.Tuple)) else []
+        return [target] + [f"{target}.{sub}" for sub in subs]
+    return []
+
+
 def _imports(name: str, path: Path, known: set[str]) -> list[tuple[str, int]]:
-    """(imported project module, line) for every import statement of the file, at any depth."""
+    """(imported project module, line) for every import statement of the file, at any depth, and
+    every dynamic import of a string literal."""
     tree = ast.parse(path.read_text(), filename=str(path))
     is_package = path.name == "__init__.py"
+    package = name if is_package else name.rpartition(".")[0]
+    # the names under which this file reaches importlib.import_module
+    modules = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.Import)
+               for a in n.names if a.name == "importlib"}
+    functions = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+                 and n.module == "importlib" and not n.level for a in n.names if a.name == "import_module"}
+
+    def is_import_module(func: ast.expr) -> bool:
+        return (isinstance(func, ast.Attribute) and func.attr == "import_module"
+                and isinstance(func.value, ast.Name) and func.value.id in modules) \
+            or (isinstance(func, ast.Name) and func.id in functions)
+
     out = []
     for node in ast.walk(tree):
         targets: list[str] = []
-        if isinstance(node, ast.Import):
+        if isinstance(node, ast.Call):
+            targets = _dynamic_targets(node, package, is_import_module)
+        elif isinstance(node, ast.Import):
             targets = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
@@ -183,3 +238,27 @@ def test_the_parser_sees_function_level_and_relative_imports(tmp_path):
     got = _imports("sim_world.a", pkg / "a.py", known)
     assert ("deploy.launching.launch", 2) in got and ("sim_world.b", 3) in got
     assert _imports("sim_world.b", pkg / "b.py", known) == [("sim_world.a", 1)]
+
+
+def test_the_parser_sees_dynamic_imports_of_string_literals(tmp_path):
+    pkg = tmp_path / "sim_world"
+    (pkg / "sub").mkdir(parents=True)
+    for f in ("__init__.py", "sub/__init__.py", "b.py", "sub/c.py"):
+        (pkg / f).write_text("")
+    (pkg / "sub" / "a.py").write_text(
+        "import importlib\n"
+        "import importlib as il\n"
+        "from importlib import import_module as im\n"
+        "def f(name):\n"
+        "    importlib.import_module('deploy.launching.launch')\n"
+        "    il.import_module('..b', 'sim_world.sub')\n"
+        "    im('.c', package=__package__)\n"
+        "    __import__('deploy', fromlist=['launching'])\n"
+        "    __import__('b', globals(), locals(), [], 2)\n"
+        "    importlib.import_module(name)\n"  # computed at run time: not seen
+        "    other.import_module('deploy')\n")  # not importlib's
+    known = {"sim_world", "sim_world.b", "sim_world.sub", "sim_world.sub.a", "sim_world.sub.c", "deploy",
+             "deploy.launching", "deploy.launching.launch"}
+    got = _imports("sim_world.sub.a", pkg / "sub" / "a.py", known)
+    assert sorted(got) == [("deploy", 8), ("deploy.launching", 8), ("deploy.launching.launch", 5),
+                           ("sim_world.b", 6), ("sim_world.b", 9), ("sim_world.sub.c", 7)], got
