@@ -6,6 +6,7 @@ of names and parameters is head_planner.core.presets.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from typing import Sequence
 
@@ -16,11 +17,19 @@ from head_planner.core.cpg import (
 )
 from head_planner.cpg_central import central_feedback_step
 from head_planner.head import head_step
-from head_planner.core.module_side import cpg_joint_update, joint_setpoint
+from head_planner.core.module_side import cpg_joint_update, joint_setpoints, memoized_plain
 from head_planner.core.params import CPGParams, ShapeParams
 from head_planner.core.presets import CONTROLLER_NAMES, controller_params  # noqa: F401 (re-exported)
 from head_planner.shape_state import ShapeState, initial_shape_state
 from head_planner.windows import windows_on_body
+
+
+def _fold_extremes(low: float, high: float, values: tuple) -> tuple[float, float]:
+    """(min(low, values.min()), max(high, values.max())) as numpy would give it: a NaN among
+    the values makes numpy's min and max NaN, which leaves low and high as they are."""
+    if any(map(math.isnan, values)):
+        return low, high
+    return min(low, min(values)), max(high, max(values))
 
 
 class InProcessController:
@@ -33,6 +42,7 @@ class InProcessController:
     def __init__(self, name: str, params: ShapeParams | CPGParams, joint_s: np.ndarray, record: bool = False):
         self.name, self.params = name, params
         self.joint_s = np.asarray(joint_s, dtype=float)
+        self._joint_s_list = self.joint_s.tolist()  # the module side's plain floats
         self.is_cpg = isinstance(params, CPGParams)
         self.state: ShapeState | None = None
         self.record = record
@@ -73,7 +83,7 @@ class InProcessController:
     def _shape_step(self, torques: np.ndarray, t: float, dt: float) -> np.ndarray:
         if self.state is None:
             self.state = initial_shape_state(self._shape, self.joint_s, t)
-        setpoints = np.array([joint_setpoint(self.state, self._shape, s, t) for s in self.joint_s])
+        setpoints = np.array(joint_setpoints(self.state, self._shape, self._joint_s_list, t))
         self._track_shape(self.state)
         if self.record:
             self._record(t, setpoints)
@@ -123,16 +133,18 @@ class InProcessController:
         """Fold the commanded state into the excursions: windows overlapping 0 < s < 1 only."""
         ex, compliant = self._excursions, self._shape.compliant
         if "amplitude" in compliant or "omega_s" in compliant:
-            edges = st.edges  # window j spans edges[j]..edges[j+1]; sorted, so the body's are a slice
-            lo = max(int(np.searchsorted(edges, 0.0, side="right")) - 1, 0)
-            hi = min(int(np.searchsorted(edges, 1.0, side="left")), st.n_windows)
+            plain = memoized_plain(st)  # the windows as plain floats
+            edges = plain.edges  # window j spans edges[j]..edges[j+1]; sorted, so the body's are a slice
+            if any(map(math.isnan, edges)):  # np.searchsorted orders NaN last, bisect does not
+                lo = max(int(np.searchsorted(st.edges, 0.0, side="right")) - 1, 0)
+                hi = min(int(np.searchsorted(st.edges, 1.0, side="left")), st.n_windows)
+            else:
+                lo, hi = max(bisect.bisect_right(edges, 0.0) - 1, 0), min(bisect.bisect_left(edges, 1.0), st.n_windows)
             if lo < hi:
                 if "amplitude" in compliant:
-                    body = st.amplitude[lo:hi]
-                    ex[0], ex[1] = min(ex[0], float(body.min())), max(ex[1], float(body.max()))
+                    ex[0], ex[1] = _fold_extremes(ex[0], ex[1], plain.amplitude[lo:hi])
                 if "omega_s" in compliant:
-                    body = st.omega_s[lo:hi]
-                    ex[2], ex[3] = min(ex[2], float(body.min())), max(ex[3], float(body.max()))
+                    ex[2], ex[3] = _fold_extremes(ex[2], ex[3], plain.omega_s[lo:hi])
         if "phase" in compliant:
             ex[4] = max(ex[4], abs(float(st.phase_deviation)))
 

@@ -8,12 +8,21 @@ finite differences); a test holds the two equal.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
 from head_planner.shape import ShapeJacobian, shape_force, shape_jacobian
 from head_planner.shape_state import ShapeState
 from head_planner.core.window_edges import head_window
+
+
+@lru_cache(maxsize=64)
+def _edge_phases(first_index: int, w: int) -> np.ndarray:
+    """kπ of windows first_index .. first_index + w - 1 (read-only: shared by every step)."""
+    phases = (first_index + np.arange(w)) * math.pi
+    phases.flags.writeable = False
+    return phases
 
 
 def shape_forces(state: ShapeState, s: np.ndarray, torque: np.ndarray, with_omega_s: bool = True) -> ShapeJacobian:
@@ -28,7 +37,7 @@ def shape_forces(state: ShapeState, s: np.ndarray, torque: np.ndarray, with_omeg
     rising += 0.5  # σ(m(s - e_j))
     windows = rising[:, :-1] - rising[:, 1:]
     laws = gap[:, :-1] * omega
-    laws += (state.first_index + np.arange(w)) * math.pi
+    laws += _edge_phases(state.first_index, w)
     phase = np.einsum("ij,ij->i", windows, laws)
     sin_phi, cos_phi = np.sin(phase), np.cos(phase)
     c = torque * (windows @ amplitude) * cos_phi  # τ_i A(s_i) cos φ_i
@@ -52,7 +61,7 @@ def shape_forces(state: ShapeState, s: np.ndarray, torque: np.ndarray, with_omeg
     if not with_omega_s:
         return ShapeJacobian(f_amplitude, np.zeros(w), np.asarray(f_phase), np.asarray(torque.sum()))
     # u @ ∂e/∂ω: edge j moves with window l's length when l lies between the head window and j
-    behind = total - np.cumsum(u)[:-1]  # Σ_{j > l} u_j
+    behind = total - u.cumsum()[:-1]  # Σ_{j > l} u_j
     behind[:h] -= total
     f_omega = (c @ (windows * gap[:, :-1])) - (math.pi / omega**2) * behind
     f_omega[h] -= edges[h] / omega[h] * total

@@ -2,12 +2,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
-from head_planner.core.module_side import CLOCK_RESOLUTION, WINDOW_COLUMNS, PlainShapeState, advance_plain, plain_state
+from head_planner.core.module_side import (CLOCK_RESOLUTION, WINDOW_COLUMNS, PlainShapeState, advance_plain, plain_state,
+                                           quick_replace)
 from head_planner.core.params import ShapeParams, window_births, window_padding
 from head_planner.core.window_edges import maintain_windows, travelling_edges
 from head_planner.windows import fixed_edges
@@ -46,15 +47,30 @@ class ShapeState:
         return self.basis in ("halfwave", "gaussian")
 
 
+_FIELD_NAMES = frozenset(f.name for f in fields(ShapeState))
+
+
 def with_phase(state: ShapeState, params: ShapeParams, temporal_phase: float, **changes) -> ShapeState:
     """A state at a new Ωt (and other changes) with its travelling windows re-anchored."""
     if state.basis in ("halfwave", "gaussian"):
-        columns = {name: np.asarray(changes.get(name, getattr(state, name))).tolist() for name in WINDOW_COLUMNS}
+        columns = {name: _float_list(changes.get(name, getattr(state, name))) for name in WINDOW_COLUMNS}
         first, cols, edges = maintain_windows(
             temporal_phase, state.first_index, columns, window_births(params), window_padding(params)
         )
         changes.update({name: np.array(v) for name, v in cols.items()}, first_index=first, edges=np.array(edges))
-    return replace(state, temporal_phase=temporal_phase, **changes)
+    else:
+        changes.update({name: np.asarray(changes[name], dtype=float) for name in WINDOW_COLUMNS if name in changes})
+    changes["temporal_phase"] = temporal_phase
+    if not changes.keys() <= _FIELD_NAMES:
+        raise TypeError(f"ShapeState has no fields {sorted(changes.keys() - _FIELD_NAMES)}")
+    # dataclasses.replace without its __init__ (nothing to check: no __post_init__), dropping the
+    # old state's memo of its plain form (module_side.memoized_plain)
+    return quick_replace(state, changes, ("_plain",))
+
+
+def _float_list(values) -> list:
+    """A window column as a list of floats (a list as it is: the head's own columns are lists of floats)."""
+    return values if type(values) is list else np.asarray(values).tolist()
 
 
 def initial_shape_state(params: ShapeParams, joint_s: np.ndarray, t: float = 0.0) -> ShapeState:

@@ -196,6 +196,19 @@ def in_process_source(step_controller: Callable[..., Any], robot: RobotParams, d
     return source
 
 
+def column_mean(values: list[float]) -> float:
+    """The mean numpy's `mean(axis=0)` gives for one column of a C-ordered array, in plain floats: a
+    left-to-right sum (numpy sums pairwise only along the fast axis), over the count."""
+    total = values[0]
+    for value in values[1:]:
+        total += value
+    return total / len(values)
+
+
+#: a distance below this fraction of a threshold is below it whatever the rounding of np.hypot
+_CLEARLY_BELOW = 0.999
+
+
 def run_loop(config: TrialConfig, init: InitialConditions, source: CommandSource, omega_t: float,
              timers: dict | None = None, wall0: float | None = None, trace: dict | None = None,
              on_tick: Callable[[SnakeWorld, int, np.ndarray], None] | None = None) -> TrialResult:
@@ -207,7 +220,7 @@ def run_loop(config: TrialConfig, init: InitialConditions, source: CommandSource
     """
     wall0 = time.perf_counter() if wall0 is None else wall0
     robot, dt = config.robot, config.control_dt
-    front = np.arange(robot.n_modules // 2)
+    n_front = robot.n_modules // 2
     active = active_joint_indices(robot.n_modules)
     n_ticks = int(round(config.duration / dt))
     sample_every = max(1, int(round(1.0 / (config.trajectory_rate * dt))))
@@ -215,37 +228,46 @@ def run_loop(config: TrialConfig, init: InitialConditions, source: CommandSource
     means, snapshots, escaped, unstable = [], [], False, False
     blowup_ticks = max(1, int(round(config.metrics.blowup_window / dt)))
     blowup_step = config.metrics.blowup_speed * blowup_ticks * dt
-    deflection = np.zeros((n_ticks, len(active)))  # output - motor per tick, rad
+    # the per-tick checks in plain floats; np.hypot decides only what these cannot rule out
+    blowup_quick2 = (_CLEARLY_BELOW * blowup_step) ** 2
+    deflection = np.zeros((n_ticks, robot.n_modules))  # output - motor per tick, rad (the active ones count)
     ticks = 0
     with build_world(config, init, timers) as world:
         pegs_xy = world.pegs_xy
         boundary = outer_radius(pegs_xy)
+        escape_quick2 = (_CLEARLY_BELOW * boundary) ** 2
+        check_escape = config.stop_on_escape and len(pegs_xy) > 0
         markers = world.marker_positions()
-        means.append(markers.mean(axis=0))
+        xs, ys = world.marker_lists()
+        means.append((column_mean(xs), column_mean(ys)))
         snapshots.append((0.0, markers))
         for tick in range(n_ticks):
             enc = world.read_encoders()
             command = source(tick, enc)
             if command is None:
                 break
-            np.subtract(enc.output[active], enc.motor[active], out=deflection[tick])
+            np.subtract(enc.output, enc.motor, out=deflection[tick])
             ticks = tick + 1
             world.write_motor_commands(command)
             world.step(dt)
-            markers = world.marker_positions()
-            means.append(markers.mean(axis=0))
+            xs, ys = world.marker_lists()
+            means.append((column_mean(xs), column_mean(ys)))
             if on_tick is not None:
-                on_tick(world, tick, markers)
+                on_tick(world, tick, world.marker_positions())
             if (tick + 1) % snapshot_every == 0:
-                snapshots.append((world.t, markers))
-            if len(means) > blowup_ticks and np.hypot(*(means[-1] - means[-1 - blowup_ticks])) > blowup_step:
-                unstable = True
-                break
-            if config.stop_on_escape and len(pegs_xy) and np.all(outside(markers[front], (0.0, 0.0), boundary)):
-                escaped = True
-                break
+                snapshots.append((world.t, world.marker_positions()))
+            if len(means) > blowup_ticks:
+                (x1, y1), (x0, y0) = means[-1], means[-1 - blowup_ticks]
+                dx, dy = x1 - x0, y1 - y0
+                if dx * dx + dy * dy >= blowup_quick2 and np.hypot(dx, dy) > blowup_step:
+                    unstable = True
+                    break
+            if check_escape and all(x * x + y * y >= escape_quick2 for x, y in zip(xs[:n_front], ys[:n_front])):
+                if np.all(outside(world.marker_positions()[:n_front], (0.0, 0.0), boundary)):
+                    escaped = True
+                    break
         sim_time = world.t
-        snapshots.append((sim_time, markers))
+        snapshots.append((sim_time, world.marker_positions()))
     path = np.array(means)
     samples_per_cycle = int(round(2.0 * np.pi / omega_t / dt))
     smoothed = smooth_path(path, samples_per_cycle)
@@ -263,7 +285,7 @@ def run_loop(config: TrialConfig, init: InitialConditions, source: CommandSource
         trajectory_t=t[::sample_every], trajectory_xy=path[::sample_every],
         snapshots=snapshots, controller_trace=trace, unstable=unstable,
         board=board_name(config.pegs, config.world), mu_peg=config.world.mu_peg, outer_radius=boundary,
-        loads=load_summary(robot.k_spring * np.abs(deflection[:ticks])),
+        loads=load_summary(robot.k_spring * np.abs(deflection[:ticks][:, active])),
     )
 
 

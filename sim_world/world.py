@@ -46,15 +46,16 @@ class EncoderReading:
 
 
 def timed(function, timers: dict, key: str):
-    """`function`, accumulating its wall time into timers[key] (seconds)."""
+    """`function`, accumulating its wall time into timers[key] (seconds). Lean, since the hot loop
+    makes 25 timed calls per physics step: a call that raises is not counted."""
     clock = time.perf_counter
+    timers.setdefault(key, 0.0)
 
     def wrapper(*args, **kwargs):
         start = clock()
-        try:
-            return function(*args, **kwargs)
-        finally:
-            timers[key] = timers.get(key, 0.0) + clock() - start
+        result = function(*args, **kwargs)
+        timers[key] += clock() - start
+        return result
 
     return wrapper
 
@@ -125,6 +126,8 @@ class SnakeWorld:
         self._piece_consts = [(link, -mu_mg, -kz, cz)
                               for link, mu_mg, kz, cz in zip(self._pieces, self._mu_mg, self._kz, self._cz)]
         self.pegs_xy = np.asarray(pegs_xy, dtype=float).reshape(-1, 2)
+        self._peg_order = np.argsort(self.pegs_xy[:, 0], kind="stable")  # pegs by x, for _refresh_pegs
+        self._peg_x = self.pegs_xy[self._peg_order, 0]
         self._peg_shape = (c.createCollisionShape(pybullet.GEOM_CAPSULE, radius=peg_radius, height=PEG_HEIGHT)
                            if len(self.pegs_xy) else -1)
         self._peg_radius = peg_radius
@@ -169,9 +172,19 @@ class SnakeWorld:
         self._next_refresh = self.t + self.params.peg_refresh
         if len(self.pegs_xy) == 0:
             return
-        pieces = np.array(self._com)[:, :2]
-        d2 = np.min(np.sum((self.pegs_xy[:, None, :] - pieces[None, :, :]) ** 2, axis=2), axis=1)
-        near = set(np.flatnonzero(d2 < self.params.peg_activation_distance ** 2).tolist())
+        xs, ys = np.array(self._com)[:, :2].T
+        reach = self.params.peg_activation_distance
+        # Only pegs in the body's bounding box grown by the reach can be near: the distances of
+        # those alone, each the same float as among all pegs. The 1 % margin is far beyond
+        # rounding, so a peg outside the box is beyond reach in floats too.
+        margin = 1.01 * reach
+        start, stop = self._peg_x.searchsorted(xs.min() - margin), self._peg_x.searchsorted(xs.max() + margin, "right")
+        strip = self._peg_order[start:stop]
+        strip_y = self.pegs_xy[strip, 1]
+        box = strip[(strip_y >= ys.min() - margin) & (strip_y <= ys.max() + margin)]
+        dx, dy = self.pegs_xy[box, 0, None] - xs, self.pegs_xy[box, 1, None] - ys
+        d2 = np.minimum.reduce(dx * dx + dy * dy, axis=1)  # to the nearest piece, squared
+        near = set(box[d2 < reach ** 2].tolist())
         c = self._client
         for index in sorted(set(self.active_pegs) - near):
             c.removeBody(self.active_pegs.pop(index))
@@ -222,11 +235,12 @@ class SnakeWorld:
     def write_motor_commands(self, command: np.ndarray) -> None:
         """Per-module motor position commands (rad), clamped to the joint range; held until rewritten."""
         command = np.asarray(command, dtype=float)
-        if command.shape != (self.robot.n_modules,) or not np.isfinite(command).all():
+        values = command.tolist()
+        if command.shape != (self.robot.n_modules,) or not all(map(math.isfinite, values)):
             raise ValueError(f"need {self.robot.n_modules} finite motor commands, got {command!r}")
         high = self._limit
         low = -high
-        self._cmd = [high if c > high else low if c < low else c for c in command.tolist()]
+        self._cmd = [high if c > high else low if c < low else c for c in values]
 
     def step(self, duration: float) -> None:
         """Advance simulated time by `duration`, a whole number of physics steps."""
@@ -295,6 +309,11 @@ class SnakeWorld:
     def marker_positions(self) -> np.ndarray:
         """World (x, y) of the marker over each joint axis, shape (n_modules, 2)."""
         return np.array([x for link in self._links for x in link[4][:2]]).reshape(-1, 2)
+
+    def marker_lists(self) -> tuple[list[float], list[float]]:
+        """marker_positions as two lists, the markers' x and y (plain floats: the trial's per-tick checks)."""
+        frames = [link[4] for link in self._links]
+        return [frame[0] for frame in frames], [frame[1] for frame in frames]
 
     def piece_positions(self) -> np.ndarray:
         """World (x, y, z) of every rigid piece's centre of mass, head first, shape (n+1, 3)."""

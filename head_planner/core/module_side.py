@@ -11,6 +11,7 @@ import bisect
 import math
 from dataclasses import dataclass, fields
 from functools import cached_property
+from typing import Sequence
 
 from head_planner.core.cpg import CentralFeedback, NeighborPhase, Oscillator, oscillator_step
 from head_planner.core.params import CPGParams, ShapeParams, TRAVELLING_BASES, window_births, window_padding
@@ -128,10 +129,15 @@ def advance_plain(state: PlainShapeState, params: ShapeParams, t: float) -> Plai
 
 def joint_setpoint(state, params: ShapeParams, s: float, t: float) -> float:
     """θd at arc length s and time t, dead-reckoning the wave if the state is older than t."""
-    return shape_at(advance_plain(_memoized_plain(state), params, t), s)
+    return shape_at(advance_plain(memoized_plain(state), params, t), s)
 
 
-def _memoized_plain(state) -> PlainShapeState:
+def joint_setpoints(state, params: ShapeParams, joint_s: Sequence[float], t: float) -> list[float]:
+    """joint_setpoint at every arc length of joint_s (plain floats), the state made plain and advanced once."""
+    return shape_at_joints(advance_plain(memoized_plain(state), params, t), joint_s)
+
+
+def memoized_plain(state) -> PlainShapeState:
     """plain_state of a head state, kept on the (immutable) state: one conversion for every joint."""
     if isinstance(state, PlainShapeState):
         return state
@@ -169,6 +175,33 @@ def shape_at(state: PlainShapeState, s: float) -> float:
             phase += window * (laws[j] + omega[j] * (s - edges[j]))
             amplitude += window * amp[j]
     return state.offset + amplitude * math.sin(phase)
+
+
+def shape_at_joints(state: PlainShapeState, joint_s: Sequence[float]) -> list[float]:
+    """shape_at at every arc length of joint_s: the same floats, with the state's lookups done once."""
+    if state.basis == "gaussian":
+        return [shape_at(state, s) for s in joint_s]
+    edges, omega, amp, laws, offset = state.edges, state.omega_s, state.amplitude, state.edge_phases, state.offset
+    half_m = 0.5 * state.steepness
+    reach = _TANH_SATURATION / half_m
+    n_windows, tanh, sin = len(omega), math.tanh, math.sin
+    left, right = bisect.bisect_left, bisect.bisect_right
+    values = []
+    for s in joint_s:
+        lo, hi = left(edges, s - reach), right(edges, s + reach)
+        # as shape_at: rising[i] is σ at edge lo - 1 + i, 1 before lo and 0 from hi on
+        rising = [1.0, *[0.5 * (1.0 + tanh(half_m * (s - e))) for e in edges[lo:hi]], 0.0]
+        first, stop = max(lo - 1, 0), min(hi, n_windows)
+        k = first - lo + 1  # rising[k] is σ at edges[first]
+        phase = amplitude = 0.0
+        for start, end, law, w, e, a in zip(rising[k:], rising[k + 1:], laws[first:stop], omega[first:stop],
+                                            edges[first:stop], amp[first:stop]):
+            window = start - end
+            if window != 0.0:
+                phase += window * (law + w * (s - e))
+                amplitude += window * a
+        values.append(offset + amplitude * sin(phase))
+    return values
 
 
 def cpg_joint_update(
