@@ -34,6 +34,8 @@ BENCHES: dict[str, tuple[str, str]] = {
     "world": ("sim_world.cli:bench_world_main", "real-time factor of one simulated trial, then where the time goes"),
     "fig6": ("sim_world.bench.fig6:fig6_main", "the paper's peg-array comparison (Fig. 6)"),
     "spacing": ("sim_world.bench.fig6:spacing_main", "cycles per metre against peg spacing, per lattice and controller"),
+    "compliance": ("sim_world.bench.compliance:main",
+                   "a compliant controller's gains scaled against the open-loop wave: does compliance matter"),
     "tune": ("sim_world.bench.tune:main", "an Optuna study of a controller's gains on the tuning seeds"),
     "loop": ("deploy.loopbench.bench:loop_main", "the distributed loop's latency, misses, CPU and memory"),
     "scale": ("deploy.loopbench.bench:scale_main", "more module processes: the loop's rates and lockstep throughput"),
