@@ -597,6 +597,9 @@ def main(argv: list[str] | None = None) -> int:
         keys.alive(args.robot, "head", args.id)
         if args.standby and args.mode != "realtime":
             raise ValueError("--standby needs --mode realtime (lockstep has one head)")
+        if not args.takeover_after < rivals.FORGET_AFTER:  # a forgotten head cannot be taken over from
+            raise ValueError(f"--takeover-after must be below {rivals.FORGET_AFTER:g} s, the time a silent "
+                             f"head is remembered; got {args.takeover_after:g}")
         spec = make_head_spec(args.controller, args.modules, args.overrides, args.initial_phase, args.rate)
         conf = config_from_args(args)
     except (ValueError, ConfigError, keys.BadKey) as err:

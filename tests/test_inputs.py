@@ -106,6 +106,7 @@ def _run(*argv: str) -> subprocess.CompletedProcess:
     ("head", "--overrides", '{"steepness": 1e7}'),
     ("head", "--overrides", '{"steepness": null}'),
     ("head", "--epoch", "-1"),
+    ("head", "--mode", "realtime", "--standby", "--takeover-after", "0.5"),
     ("world", "--seed", "-1"),
     ("world", "--overrides", '{"steepness": "abc"}'),
     ("world", "--modules", "300"),
