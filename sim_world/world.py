@@ -18,14 +18,42 @@ every step, so far pegs would cost time and change nothing.
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
+
+
+@contextlib.contextmanager
+def _c_output_silenced() -> Iterator[None]:
+    """PyBullet's C code prints its build time at import and "argv[0]=" at each connect: noise
+    in every trial's output, and a stray line among `snake world`'s JSON progress lines."""
+    import ctypes
+
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        libc.fflush(None)  # C stdio buffers what it printed; out to /dev/null before fd 1 is back
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+with _c_output_silenced():
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 from sim_world.geometry import Pose
 from sim_world.params import RobotParams, WorldParams, segment_masses
@@ -87,7 +115,8 @@ class SnakeWorld:
                  peg_radius: float, seed: int = 0, timers: dict | None = None) -> None:
         self.robot, self.params = robot, world
         self._rng = np.random.default_rng([seed, 0xE7C])
-        self._client = c = BulletClient(pybullet.DIRECT)
+        with _c_output_silenced():
+            self._client = c = BulletClient(pybullet.DIRECT)
         c.setPhysicsEngineParameter(fixedTimeStep=world.physics_dt, numSubSteps=0,
                                     numSolverIterations=world.solver_iterations,
                                     deterministicOverlappingPairs=1)
