@@ -47,5 +47,5 @@ def test_the_table_pairs_each_scale_with_the_open_loop():
     results = [_row("serpenoid", s, 4.0, s % 2 == 0) for s in range(10)] + \
               [_row("amp K×2", s, 2.0, True) for s in range(10)]
     table = dose_table(summarize(results, list(arms), 1.5), results, arms)
-    assert "| serpenoid | 5/10 [24, 76 %] | 4.00 [4.00, 4.00] | 4.00 | 1 |" in table
-    assert "| amp K×2 | 10/10 [72, 100 %] | 2.00 [2.00, 2.00] | 2.00 | 0.50 [0.50, 0.50] |" in table
+    assert "| serpenoid | 5/10 [24, 76 %] |  | 4.00 [4.00, 4.00] | 4.00 | 1 |" in table
+    assert "| amp K×2 | 10/10 [72, 100 %] | 5 / 0 | 2.00 [2.00, 2.00] | 2.00 | 0.50 [0.50, 0.50] |" in table

@@ -47,25 +47,36 @@ def arm_label(controller: str, scale: float | None) -> str:
     return controller if scale is None else f"{controller} K×{scale:g}"
 
 
+def discordant_escapes(results: list[dict], arm: str, reference: str = OPEN_LOOP) -> tuple[int, int]:
+    """(seeds only ``arm`` escapes, seeds only ``reference`` escapes), over the seeds both ran."""
+    of_arm = {r["seed"]: bool(r["escaped"]) for r in results if r["controller"] == arm}
+    of_ref = {r["seed"]: bool(r["escaped"]) for r in results if r["controller"] == reference}
+    seeds = set(of_arm) & set(of_ref)
+    return (sum(of_arm[s] and not of_ref[s] for s in seeds), sum(of_ref[s] and not of_arm[s] for s in seeds))
+
+
 def dose_table(rows: list[dict], results: list[dict], scales: dict[str, float | None]) -> str:
-    """Markdown: per arm, escapes (Wilson), mean and median cycles per metre, the paired ratio of the
-    mean to the open loop's, jams, blow-ups, loads and excursions."""
-    lines = ["| arm | escaped [95 % CI] | cycles/m mean [95 % CI] | median | mean / serpenoid [95 % CI] "
-             "| jams | unstable | p95 \\|τ\\| (N·m) | A_j range (rad) | ωs,j range (rad/body) | max phase dev. (rad) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    """Markdown: per arm, escapes (Wilson) and the seeds on which only it or only the open loop escapes,
+    mean and median cycles per metre, the paired ratio of the mean to the open loop's, jams, blow-ups,
+    loads and excursions."""
+    lines = ["| arm | escaped [95 % CI] | escapes only here / only serpenoid | cycles/m mean [95 % CI] | median "
+             "| mean / serpenoid [95 % CI] | jams | unstable | p95 \\|τ\\| (N·m) | A_j range (rad) "
+             "| ωs,j range (rad/body) | max phase dev. (rad) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         name = row["controller"]
         lo, hi = row["escape_rate_ci95"]
         lo_m, hi_m = row["ci95_cycles_per_meter"]
         if scales[name] is None:
-            ratio = "1"
+            ratio, discordant = "1", ""
         else:
+            discordant = "{} / {}".format(*discordant_escapes(results, name))
             check = _ratio_check(results, name, OPEN_LOOP, 1.0)
             ratio = f"{_fmt(check['estimate'])} [{_fmt(check['ci95'][0])}, {_fmt(check['ci95'][1])}]"
         ex = row["excursions"] or {}
         ranges = (f"{ex['amplitude_min']:.2f}..{ex['amplitude_max']:.2f} | {ex['omega_s_min']:.2f}..{ex['omega_s_max']:.2f}"
                   f" | {ex['phase_deviation_max']:.2f}") if ex else " | | "
-        lines.append(f"| {name} | {row['escaped']}/{row['trials']} [{100 * lo:.0f}, {100 * hi:.0f} %] "
+        lines.append(f"| {name} | {row['escaped']}/{row['trials']} [{100 * lo:.0f}, {100 * hi:.0f} %] | {discordant} "
                      f"| {_fmt(row['mean_cycles_per_meter'])} [{_fmt(lo_m)}, {_fmt(hi_m)}] "
                      f"| {_fmt(row['median_cycles_per_meter'])} | {ratio} | {row['jams']} | {row['unstable']} "
                      f"| {_fmt((row['loads'] or {}).get('mean_p95_abs_torque'))} | {ranges} |")
