@@ -62,7 +62,7 @@ from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, HeadStatus, ModuleFeedback
 from transport.rejections import RejectionCounter
 from transport.runtime import StopFlag, log_event, setup_logging
-from transport.messages import INCARNATION, UINT64_MAX, encode, replace as replace_message
+from transport.messages import INCARNATION, encode, replace as replace_message
 from transport.staleness import Baselines, Staleness
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
     declare_control_publisher, declare_status_publisher, open_session
@@ -320,7 +320,8 @@ class HeadProcess:
 
     def takeover_reason(self, now: float) -> str | None:
         """Why a standby should take over now, or None (head_planner.rivals.takeover_reason)."""
-        gone = frozenset(s.msg.sender for s in self.heads.streams.values()
+        heard = [*self.heads.streams.values(), *([self.heads.last] if self.heads.last else [])]
+        gone = frozenset(s.msg.sender for s in heard
                          if (p := self.watcher.presence("head", s.msg.sender)) is not None and not p.alive)
         ages = rivals.witness_ages({m: at for m, (_, at) in self.last_feedback.items()}, self.witnesses(), now)
         return rivals.takeover_reason(self.heads, now, self.args.takeover_after, gone, ages)
@@ -508,8 +509,8 @@ def run_lockstep(h: HeadProcess, stop: StopFlag) -> None:
 class RealtimeHead:
     """Fixed rate. Active: the fresh feedback of each module (NaN for the rest), step, broadcast.
 
-    Standby: follow the highest epoch's broadcasts; take over when its head dies or falls silent.
-    Either: step down on hearing a higher epoch than one's own. A transport.loop controller
+    Standby: hear the other heads' broadcasts; take over when no head speaks (head_planner.rivals).
+    Active: step down for a higher epoch's head that speaks (heard twice). A transport.loop controller
     under the Periodic policy: ``read`` gives the step's inputs (``()``: broadcast the state as
     it is), or None for a standby that goes on following (``idle``: its status only).
     """
@@ -584,7 +585,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--standby", action="store_true",
                     help="realtime: start as a standby head, follow the active one, take over when it dies")
     ap.add_argument("--takeover-after", type=positive, default=0.15,
-                    help="standby: take over when the followed head's broadcast is older than this (s)")
+                    help="standby: take over when every head's newest broadcast is older than this (s); "
+                         f"below {rivals.FORGET_AFTER:g} s, the time a silent head's epoch is remembered")
     add_config_arguments(ap, mode_flag="--zenoh-mode")
     return ap
 

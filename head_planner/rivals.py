@@ -54,6 +54,9 @@ class Heads:
     """The other heads' streams, by (sender, incarnation)."""
 
     streams: Mapping[tuple[str, int], Stream] = field(default_factory=lambda: MappingProxyType({}))
+    #: the newest broadcast ever heard, kept after its stream is forgotten: what a standby continues
+    #: from when the head it followed died longer ago than FORGET_AFTER
+    last: Stream | None = None
 
 
 def live(heads: Heads, now: float) -> list[Stream]:
@@ -71,10 +74,11 @@ def hear(heads: Heads, msg: Broadcast, at: float, now: float) -> Heads:
         kept[key] = Stream(msg, at, 1)
     else:  # a reordered older broadcast counts as heard but is not the newest
         kept[key] = Stream(msg, at, old.heard + 1) if at >= old.at else Stream(old.msg, old.at, old.heard + 1)
+    last = kept[key] if heads.last is None or kept[key].at >= heads.last.at else heads.last
     if len(kept) > MAX_STREAMS:
         newest = sorted(kept.items(), key=lambda kv: kv[1].at)[-MAX_STREAMS:]
         kept = dict(newest)
-    return Heads(MappingProxyType(kept))
+    return Heads(MappingProxyType(kept), last)
 
 
 def top_epoch(heads: Heads, now: float) -> int:
@@ -83,8 +87,8 @@ def top_epoch(heads: Heads, now: float) -> int:
 
 
 def newest(heads: Heads, now: float) -> Stream | None:
-    """The live stream heard last: the head that spoke last."""
-    return max(live(heads, now), key=lambda s: s.at, default=None)
+    """The head that spoke last: the live stream heard last, else the last broadcast ever heard."""
+    return max(live(heads, now), key=lambda s: s.at, default=heads.last)
 
 
 def claim(own: int, heads: Heads, now: float) -> int:
@@ -108,10 +112,11 @@ def takeover_reason(heads: Heads, now: float, limit: float, gone: frozenset[str]
     "age": no head spoke for ``limit`` while the witnesses still answer within it, so a
     standby cut off from everyone does not start a rival (split brain).
     """
-    streams = live(heads, now)
-    if not streams or any(now - s.at <= limit and s.msg.sender not in gone for s in streams):
+    if any(now - s.at <= limit and s.msg.sender not in gone for s in live(heads, now)):
         return None
-    last = max(streams, key=lambda s: s.at)
+    last = newest(heads, now)
+    if last is None:  # no head heard yet: nothing to continue from
+        return None
     if last.msg.sender in gone and reaches_robot(witness_ages, TOKEN_WITNESS_AGE):
         return "token"
     if now - last.at > limit and reaches_robot(witness_ages, limit):

@@ -259,10 +259,10 @@ def run_loop(config: TrialConfig, init: InitialConditions, source: CommandSource
             if len(means) > blowup_ticks:
                 (x1, y1), (x0, y0) = means[-1], means[-1 - blowup_ticks]
                 dx, dy = x1 - x0, y1 - y0
-                if dx * dx + dy * dy >= blowup_quick2 and np.hypot(dx, dy) > blowup_step:
+                if not dx * dx + dy * dy < blowup_quick2 and np.hypot(dx, dy) > blowup_step:  # NaN: to np.hypot
                     unstable = True
                     break
-            if check_escape and all(x * x + y * y >= escape_quick2 for x, y in zip(xs[:n_front], ys[:n_front])):
+            if check_escape and not any(x * x + y * y < escape_quick2 for x, y in zip(xs[:n_front], ys[:n_front])):
                 if np.all(outside(world.marker_positions()[:n_front], (0.0, 0.0), boundary)):
                     escaped = True
                     break

@@ -30,28 +30,31 @@ import numpy as np
 
 
 @contextlib.contextmanager
-def _c_output_silenced() -> Iterator[None]:
-    """PyBullet's C code prints its build time at import and "argv[0]=" at each connect: noise
-    in every trial's output, and a stray line among `snake world`'s JSON progress lines."""
+def _c_output_silenced(fd: int) -> Iterator[None]:
+    """PyBullet's C code prints its build time at import (fd 2) and "argv[0]=" at each connect
+    (fd 1): noise in every trial's output, and a stray line among `snake world`'s JSON progress
+    lines. A closed or missing fd is left as it is."""
     import ctypes
 
-    libc = ctypes.CDLL(None)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
+    stream = sys.stdout if fd == 1 else sys.stderr
+    try:
+        if stream is not None:
+            stream.flush()
+        saved = os.dup(fd)
+    except (OSError, ValueError):
+        yield
+        return
     try:
         with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            os.dup2(null.fileno(), 2)
+            os.dup2(null.fileno(), fd)
         yield
     finally:
-        libc.fflush(None)  # C stdio buffers what it printed; out to /dev/null before fd 1 is back
-        for fd, copy in zip((1, 2), saved):
-            os.dup2(copy, fd)
-            os.close(copy)
+        ctypes.CDLL(None).fflush(None)  # C stdio buffers what it printed: out to /dev/null before the fd is back
+        os.dup2(saved, fd)
+        os.close(saved)
 
 
-with _c_output_silenced():
+with _c_output_silenced(2):
     import pybullet
     from pybullet_utils.bullet_client import BulletClient
 
@@ -115,7 +118,7 @@ class SnakeWorld:
                  peg_radius: float, seed: int = 0, timers: dict | None = None) -> None:
         self.robot, self.params = robot, world
         self._rng = np.random.default_rng([seed, 0xE7C])
-        with _c_output_silenced():
+        with _c_output_silenced(1):
             self._client = c = BulletClient(pybullet.DIRECT)
         c.setPhysicsEngineParameter(fixedTimeStep=world.physics_dt, numSubSteps=0,
                                     numSolverIterations=world.solver_iterations,

@@ -30,7 +30,7 @@ def test_what_cannot_be_scaled_is_a_value_error(controller, scale):
 
 
 @pytest.mark.parametrize("argv", [["--controller", "serpenoid"], ["--scales", "-1"], ["--trials", "0"],
-                                  ["--seeds", "-3"]])
+                                  ["--seeds", "-3"], ["--scales", "2", "2"]])
 def test_bad_arguments_exit_2(argv):
     with pytest.raises(SystemExit) as info:
         main(argv)

@@ -181,3 +181,13 @@ def test_a_standby_head_keeps_to_the_live_head_after_a_forged_saturated_epoch():
     assert first["t"] > stopped_at, (first, forged_at, stopped_at)  # not while the live head spoke
     assert first["epoch"] == 2 and first["followed"] == "head", first
     assert first["t"] - stopped_at < 0.5, first
+
+
+def test_a_standby_takes_over_from_a_head_dead_longer_than_its_stream_is_remembered():
+    heads = Heads()
+    for k in range(10):
+        heads = hear(heads, _b("h1", 1, 1), 0.01 * k, 0.01 * k)
+    late = 0.09 + FORGET_AFTER + 1.0  # the standby judged nothing for a while (a stall, stale witnesses)
+    assert newest(heads, late) is not None and newest(heads, late).msg.sender == "h1"
+    assert takeover_reason(heads, late, LIMIT, frozenset(), (0.0, 0.0, 0.0)) == "age"
+    assert claim(0, heads, late) == 1  # nothing live: its own epoch + 1 (the modules fall back to it)

@@ -72,7 +72,8 @@ def dose_table(rows: list[dict], results: list[dict], scales: dict[str, float | 
         else:
             discordant = "{} / {}".format(*discordant_escapes(results, name))
             check = _ratio_check(results, name, OPEN_LOOP, 1.0)
-            ratio = f"{_fmt(check['estimate'])} [{_fmt(check['ci95'][0])}, {_fmt(check['ci95'][1])}]"
+            lo_r, hi_r = check["ci95"] or (None, None)  # None: no seed in common
+            ratio = f"{_fmt(check['estimate'])} [{_fmt(lo_r)}, {_fmt(hi_r)}]"
         ex = row["excursions"] or {}
         ranges = (f"{ex['amplitude_min']:.2f}..{ex['amplitude_max']:.2f} | {ex['omega_s_min']:.2f}..{ex['omega_s_max']:.2f}"
                   f" | {ex['phase_deviation_max']:.2f}") if ex else " | | "
@@ -101,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.trials < 1 or args.jobs < 1 or not args.duration > 0 or args.seeds < 0:
         parser.error("--trials and --jobs must be >= 1, --duration > 0 and --seeds >= 0")
+    if len(set(args.scales)) != len(args.scales):
+        parser.error(f"--scales has a value twice: {' '.join(f'{s:g}' for s in args.scales)}")
     try:
         arms: dict[str, float | None] = {arm_label(args.controller, s): s for s in args.scales}
         overrides = {name: scaled_gains(args.controller, s) for name, s in arms.items() if s is not None}
