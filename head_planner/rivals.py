@@ -47,6 +47,7 @@ class Stream:
     msg: Broadcast  # its newest broadcast (by effective arrival)
     at: float  # that broadcast's effective arrival
     heard: int  # broadcasts heard from it
+    previous: float | None = None  # the effective arrival of the one heard before the newest
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,8 @@ def hear(heads: Heads, msg: Broadcast, at: float, now: float) -> Heads:
     if old is None:
         kept[key] = Stream(msg, at, 1)
     else:  # a reordered older broadcast counts as heard but is not the newest
-        kept[key] = Stream(msg, at, old.heard + 1) if at >= old.at else Stream(old.msg, old.at, old.heard + 1)
+        kept[key] = (Stream(msg, at, old.heard + 1, old.at) if at >= old.at
+                     else Stream(old.msg, old.at, old.heard + 1, max(at, old.previous or at)))
     last = kept[key] if heads.last is None or kept[key].at >= heads.last.at else heads.last
     if len(kept) > MAX_STREAMS:
         newest = sorted(kept.items(), key=lambda kv: kv[1].at)[-MAX_STREAMS:]
@@ -125,9 +127,11 @@ def takeover_reason(heads: Heads, now: float, limit: float, gone: frozenset[str]
 
 
 def rival(heads: Heads, own: int, now: float, limit: float) -> Stream | None:
-    """A stream an active head of epoch ``own`` steps down for: a higher epoch, heard
-    RIVAL_HEARD times, its newest broadcast at most ``limit`` s old; the highest such."""
-    found = [s for s in live(heads, now) if s.msg.epoch > own and s.heard >= RIVAL_HEARD and now - s.at <= limit]
+    """A stream an active head of epoch ``own`` steps down for: a higher epoch whose last
+    RIVAL_HEARD (2) broadcasts are at most ``limit`` s old, so two strays far apart are no
+    rival; the highest such."""
+    found = [s for s in live(heads, now) if s.msg.epoch > own and s.heard >= RIVAL_HEARD
+             and s.previous is not None and now - s.previous <= limit]
     return max(found, key=lambda s: (s.msg.epoch, s.at), default=None)
 
 

@@ -97,6 +97,8 @@ def test_an_active_head_steps_down_for_a_speaking_rival_stream_only():
     spread = hear(hear(Heads(), _b("a", 1, 9), 0.0, 0.0), _b("b", 2, 9), 0.001, 0.001)
     assert rival(spread, 1, 0.002, LIMIT) is None  # two one-message streams are not a head
     assert rival(_stream(Heads(), "s", 3, 2, 0.0, 0.1), 2, 0.1, LIMIT) is None  # not higher
+    strays = hear(one, _b("rogue", 99, U64), 0.39, 0.39)  # the same stream's second message, 0.39 s on
+    assert rival(strays, 1, 0.39, LIMIT) is None  # two strays far apart are no rival
 
 
 def test_invented_streams_are_bounded_and_the_speaking_head_kept():
