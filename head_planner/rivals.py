@@ -10,8 +10,8 @@ forged broadcast, or a burst, counts only for that long, whatever its epoch:
   went), from the newest broadcast it heard;
 - its claim is one more than the highest epoch still live (saturating at 2^64-1), so an
   epoch from a stream that stopped does not raise it after the stream is forgotten;
-- an active head steps down only for a stream of a higher epoch that it has heard at least
-  twice and that still speaks.
+- an active head steps down only for a stream of a higher epoch whose last two broadcasts
+  are recent: it still speaks, and one stray (or two far apart) is no rival.
 """
 from __future__ import annotations
 
@@ -27,8 +27,6 @@ from transport.messages import UINT64_MAX
 FORGET_AFTER = 0.4
 #: streams kept at most (invented senders and incarnations cost one each); the oldest go first
 MAX_STREAMS = 64
-#: broadcasts of one stream before an active head takes it for a rival (one is a stray)
-RIVAL_HEARD = 2
 #: s: a standby trusts a vanished head token only if it heard the modules this recently
 TOKEN_WITNESS_AGE = 0.5
 
@@ -127,11 +125,10 @@ def takeover_reason(heads: Heads, now: float, limit: float, gone: frozenset[str]
 
 
 def rival(heads: Heads, own: int, now: float, limit: float) -> Stream | None:
-    """A stream an active head of epoch ``own`` steps down for: a higher epoch whose last
-    RIVAL_HEARD (2) broadcasts are at most ``limit`` s old, so two strays far apart are no
-    rival; the highest such."""
-    found = [s for s in live(heads, now) if s.msg.epoch > own and s.heard >= RIVAL_HEARD
-             and s.previous is not None and now - s.previous <= limit]
+    """A stream an active head of epoch ``own`` steps down for: a higher epoch whose last two
+    broadcasts are at most ``limit`` s old, so two strays far apart are no rival; the highest such."""
+    found = [s for s in live(heads, now)
+             if s.msg.epoch > own and s.previous is not None and now - s.previous <= limit]
     return max(found, key=lambda s: (s.msg.epoch, s.at), default=None)
 
 
