@@ -16,7 +16,7 @@ from transport.inbox import Delivery, Inbox
 from transport.messages import EncoderReading, MotorCommand
 from transport.messages import INCARNATION, encode
 from transport.rejections import INCONSISTENT
-from transport.session import Decoder, declare_control_publisher
+from transport.session import Decoder, declare_control_publisher, matching
 from transport.rejections import REPLAYED
 from transport.staleness import DelayBaseline, NewerGate
 
@@ -62,6 +62,10 @@ class SimulatedHardware:
         """The command publisher and the encoder subscription on a session (again after a reopen)."""
         self._pub = declare_control_publisher(session, keys.module_command(self.robot, self.index))
         inbox.subscribe(keys.world_encoders(self.robot), ENCODERS)
+
+    def heard(self) -> bool:
+        """Does a subscriber (the world) match the command key now? Zenoh's own declaration state."""
+        return matching(self._pub.matching_status)
 
     def accept(self, delivery: Delivery, now: float) -> bool:
         """Take an encoder frame from the inbox; True if it was valid and newer."""

@@ -14,6 +14,7 @@ when that head goes quiet. ``outranks`` is the one epoch comparison.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 OK, DEAD_RECKONING, SAFE_STOP, STALE_ENCODERS, STARTING = (
@@ -138,6 +139,10 @@ class ReopenWatch:
     brings fresh links and declarations. With every input silent it reopens only after the
     session lost every link for a lease (the module was cut off) and has had one again for
     STEADY_FOR, and no input came for a lease: Zenoh restored its own link, but nothing comes.
+    An input silent for more than a lease also reopens once its sender's subscription to what
+    the module sends back (the world's to its commands, the head's to its feedback) has not
+    matched for STEADY_FOR: after a partition Zenoh may report its links all along and never
+    declare that subscription again (docs/faults.md), while a lossy link keeps its declarations.
     Nothing else reopens: not a lossy link, which keeps some of its links (a close there blocks
     about 10 s, eclipse-zenoh/zenoh#2675), not the moments after a freeze. The wait since
     the last reopen doubles with each one that brought nothing back, up to REOPEN_MAX_WAIT: a
@@ -155,6 +160,7 @@ class ReopenWatch:
     cut_off: bool = False  # in this silence the session had no link at all for a lease: a partition
     unlinked_since: float | None = None
     linked_since: float | None = None  # linked again since, in this silence
+    unheard_since: dict = field(default_factory=dict)  # input -> since when, silent, its sender does not subscribe
 
     @property
     def lease(self) -> float:
@@ -162,10 +168,11 @@ class ReopenWatch:
         return self.after / 2.0
 
     def check(self, ages: dict[str, float], now: float, resumed: bool = False,
-              linked=lambda: True) -> str | None:
+              linked=lambda: True, heard_by: Mapping[str, Callable[[], bool]] | None = None) -> str | None:
         """The input to reopen for, or None. ``ages``: input -> s since it last came (inf: never
         yet, a start-up, not a lost link); ``resumed``: the process was just frozen or starved;
-        ``linked()``: the session has a link to some peer now (asked while every input is silent)."""
+        ``linked()``: the session has a link to some peer now (asked while every input is silent);
+        ``heard_by``: input -> whether its sender subscribes to the module now (asked while it is silent)."""
         heard = {name: age for name, age in ages.items() if math.isfinite(age)}
         for name, age in heard.items():
             if resumed or age > STEADY_AGE:
@@ -180,6 +187,12 @@ class ReopenWatch:
                                                 or now - self.steady_since.get(name, now) >= RETURN_FOR):
                 self.silent_since.pop(name)  # back: a gap shorter than the lease closed no link
         self._track_links(heard, now, resumed, linked)
+        subscribed = heard_by or {}
+        for name, age in heard.items():
+            if resumed or age <= self.lease or name not in subscribed or subscribed[name]():
+                self.unheard_since.pop(name, None)
+            elif now - self.unheard_since.setdefault(name, now) >= STEADY_FOR:
+                return self._attempt(now, name)  # its sender silent, and no longer subscribed to us
         if (self.cut_off and self.linked_since is not None and now - self.linked_since >= STEADY_FOR
                 and all(age > self.lease for age in heard.values())):
             return self._attempt(now, next(iter(heard)))  # linked again, and nothing comes for a lease

@@ -30,7 +30,8 @@ obeyed again (modules.policy.epoch_to_follow). Realtime: an input once heard and
 for ``--reopen-after`` s while the other comes steadily reopens the Zenoh
 session (fresh links and declarations, for a link Zenoh does not restore;
 modules.policy.ReopenWatch); so does every input silent after the module was
-cut off from every peer and linked again. Status changes, epoch changes, a
+cut off from every peer and linked again, and so does an input silent while its sender
+no longer subscribes to what the module sends back. Status changes, epoch changes, a
 resume after a freeze, a reopen and the rejection counts go to the log as
 ``EVENT`` lines.
 
@@ -62,7 +63,7 @@ from transport.runtime import RateMeter, StopFlag, log_event, setup_logging
 from transport.messages import INCARNATION, encode, replace as replace_message
 from transport.staleness import GATE_QUIET, Baselines
 from transport.session import ConfigError, Decoder, add_config_arguments, close_session, config_from_args, \
-    declare_control_publisher, open_raw_session
+    declare_control_publisher, matching, open_raw_session
 
 SHAPE, NEIGHBOR = "shape", "neighbor"
 RESUME_GAP = 0.25  # s: a realtime loop tick this late means the process was frozen or starved
@@ -162,7 +163,7 @@ class ModuleProcess:
             # no head waits for a straight joint's feedback: it goes out only while a subscriber
             # (snake status, the recorder, the launcher's sampling, a fault observer) matches its key
             self.feedback_listener = self.feedback_pub.declare_matching_listener(self._on_matching)
-            self.feedback_read = _matching(self.feedback_pub.matching_status)
+            self.feedback_read = matching(self.feedback_pub.matching_status)
         self.neighbor_pub = declare_control_publisher(session, keys.module_neighbor(robot, spec.index)) \
             if spec.is_cpg else None
         if spec.is_active:
@@ -175,7 +176,7 @@ class ModuleProcess:
 
     def _on_matching(self, status) -> None:
         """Zenoh's callback when a subscriber of our feedback appears or the last one goes."""
-        self.feedback_read = _matching(status)
+        self.feedback_read = matching(status)
 
     def reopen(self, why: str, age: float, now: float, stop=None) -> None:
         """Close the session and open a new one: a new session id, so every peer makes fresh links
@@ -209,6 +210,10 @@ class ModuleProcess:
         self.reopens += 1
         log_event(self.log, "session_reopened", now, index=self.spec.index, input=why, age=round(age, 3),
                   reopens=self.reopens)
+
+    def heard(self) -> bool:
+        """Does a subscriber (the head) match this module's feedback now? Zenoh's declaration state."""
+        return matching(self.feedback_pub.matching_status)
 
     def linked(self) -> bool:
         """Has the session a link to any peer or router now?"""
@@ -308,11 +313,6 @@ class ModuleProcess:
 
 def _missed(p: ModuleProcess) -> int:
     return getattr(p, "missed_ticks", 0)
-
-
-def _matching(status) -> bool:
-    """A MatchingStatus as a bool (zenoh-python returns the struct; its stub says bool)."""
-    return bool(getattr(status, "matching", status))
 
 
 def _clip(value: float, limit: float) -> float:
@@ -464,6 +464,8 @@ class RealtimeModule:
         self.pitch_sent: tuple | None = None  # (mode, angle, when) of a pitch module's last command
         self.reopen_after = getattr(p.args, "reopen_after", 0.0) if p.conf is not None else 0.0
         self.watch = ReopenWatch(self.reopen_after)
+        # who sends each input subscribes to what the module sends back
+        self.heard_by = {"encoders": p.hw.heard, **({"shape": p.heard} if spec.is_active else {})}
         self.resumed = False
         self.stop: StopFlag | None = None
 
@@ -530,7 +532,7 @@ class RealtimeModule:
             self.last_feedback = now
         if self.reopen_after:  # an input silent for long: a link Zenoh may never restore (docs/faults.md)
             ages = {"encoders": got.inputs.encoder_age, **({"shape": got.shape_age} if spec.is_active else {})}
-            why = self.watch.check(ages, now, self.resumed, p.linked)
+            why = self.watch.check(ages, now, self.resumed, p.linked, self.heard_by)
             self.resumed = False
             if why is not None:
                 p.reopen(why, ages[why], now, self.stop)

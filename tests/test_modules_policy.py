@@ -138,3 +138,26 @@ def test_a_backlog_burst_from_a_closing_link_does_not_restart_the_silence():
     for k in range(4):
         assert w.check({"encoders": 0.01, "shape": 0.01}, 11.6 + 0.1 * k) is None
     assert w.check({"encoders": 0.01, "shape": 1.5}, 13.4) is None  # 1.5 s silent since 11.9
+
+
+def test_an_input_silent_while_its_sender_no_longer_subscribes_reopens():
+    # after a partition Zenoh may report its links all along and never declare the world's
+    # subscription to the commands again (docs/faults.md)
+    sub = {"up": True}
+    w = ReopenWatch(2.0)
+    by = {"encoders": lambda: sub["up"], "shape": lambda: True}  # the world's subscription went
+    check = lambda t: w.check({"encoders": t - 10.0, "shape": t - 10.0}, t, heard_by=by)  # noqa: E731
+    assert all(check(10.0 + 0.05 * k) is None for k in range(40))  # silent 2 s, still declared: wait
+    sub["up"] = False
+    assert all(check(12.0 + 0.05 * k) is None for k in range(10))  # unmatched for less than 0.5 s
+    assert check(12.5) == "encoders"
+    assert check(12.6) is None  # then at doubling waits
+    gone = {"encoders": lambda: True, "shape": lambda: False}
+    w = ReopenWatch(2.0)  # the head's subscription went, its broadcasts silent, the encoders steady
+    got = [w.check({"encoders": 0.01, "shape": 0.05 * k}, 10.0 + 0.05 * k, heard_by=gone) for k in range(40)]
+    assert got.index("shape") == 31  # silent over a lease from k = 21, unsubscribed 0.5 s since
+    w = ReopenWatch(2.0)  # silent for less than a lease: a lossy link's gap
+    assert all(w.check({"encoders": 0.9, "shape": 0.9}, 10.0 + 0.05 * k, heard_by=gone) is None for k in range(40))
+    w = ReopenWatch(2.0)  # just resumed from a freeze: the ages alone tell nothing
+    assert all(w.check({"encoders": 3.0, "shape": 3.0}, 10.0 + 0.05 * k, resumed=True, heard_by=gone) is None
+               for k in range(40))

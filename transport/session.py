@@ -77,6 +77,12 @@ def declare_control_publisher(session: zenoh.Session, key: str) -> zenoh.Publish
     )
 
 
+def matching(status) -> bool:
+    """A publisher's MatchingStatus as a bool: does a subscriber match its key now (zenoh-python
+    returns the struct; its stub says bool)."""
+    return bool(getattr(status, "matching", status))
+
+
 def declare_status_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
     """Publisher for status streams: batched, default priority, drop if congested."""
     return session.declare_publisher(key, encoding=ENCODING,
