@@ -91,10 +91,11 @@ def test_partitioned_head_is_replaced_and_the_robot_ends_on_the_new_head(tmp_pat
 
 
 def test_head_alone_then_world_killed_modules_safe_stop_limp(tmp_path):
-    # the world dies 1.5 s after the head, before the modules' session reopen (2 s after their last
-    # broadcast, the head gone and the encoders still coming): a module busy closing its old session
-    # logs its stale encoders only once that is done, which a loaded machine can take seconds over
-    row = run(tmp_path, "limp", Fault("head_kill", 2.0), Fault("world_kill", 3.5), safe_stop="limp", duration=6.0)
+    # the world dies 0.8 s after the head, before the modules' session reopen (at the earliest 1.5 s
+    # after their last broadcast: silent a lease, the head's subscription gone 0.5 s): a module busy
+    # closing its old session logs its stale encoders only once that is done, which a loaded machine
+    # can take seconds over
+    row = run(tmp_path, "limp", Fault("head_kill", 2.0), Fault("world_kill", 2.8), safe_stop="limp", duration=6.0)
     head, world = fault(row, "head_kill"), fault(row, "world_kill")
     assert head["detection_ms"] is not None and head["detection_ms"] <= 250, head  # dead reckoning begins
     # dead reckoning for the 0.25 s grace after the last broadcast each module got, then the safe
