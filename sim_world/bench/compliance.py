@@ -17,7 +17,7 @@ import shlex
 import time
 from pathlib import Path
 
-from sim_world.bench.fig6 import (DEFAULT_BOARD, Job, _fmt, _ratio_check, board_names, run_jobs,
+from sim_world.bench.fig6 import (DEFAULT_BOARD, Job, fmt_number, ratio_check, board_names, run_jobs,
                                   slip_free_cycles_per_meter, summarize)
 
 OPEN_LOOP = "serpenoid"
@@ -71,16 +71,16 @@ def dose_table(rows: list[dict], results: list[dict], scales: dict[str, float | 
             ratio, discordant = "1", ""
         else:
             discordant = "{} / {}".format(*discordant_escapes(results, name))
-            check = _ratio_check(results, name, OPEN_LOOP, 1.0)
+            check = ratio_check(results, name, OPEN_LOOP, 1.0)
             lo_r, hi_r = check["ci95"] or (None, None)  # None: no seed in common
-            ratio = f"{_fmt(check['estimate'])} [{_fmt(lo_r)}, {_fmt(hi_r)}]"
+            ratio = f"{fmt_number(check['estimate'])} [{fmt_number(lo_r)}, {fmt_number(hi_r)}]"
         ex = row["excursions"] or {}
         ranges = (f"{ex['amplitude_min']:.2f}..{ex['amplitude_max']:.2f} | {ex['omega_s_min']:.2f}..{ex['omega_s_max']:.2f}"
                   f" | {ex['phase_deviation_max']:.2f}") if ex else " | | "
         lines.append(f"| {name} | {row['escaped']}/{row['trials']} [{100 * lo:.0f}, {100 * hi:.0f} %] | {discordant} "
-                     f"| {_fmt(row['mean_cycles_per_meter'])} [{_fmt(lo_m)}, {_fmt(hi_m)}] "
-                     f"| {_fmt(row['median_cycles_per_meter'])} | {ratio} | {row['jams']} | {row['unstable']} "
-                     f"| {_fmt((row['loads'] or {}).get('mean_p95_abs_torque'))} | {ranges} |")
+                     f"| {fmt_number(row['mean_cycles_per_meter'])} [{fmt_number(lo_m)}, {fmt_number(hi_m)}] "
+                     f"| {fmt_number(row['median_cycles_per_meter'])} | {ratio} | {row['jams']} | {row['unstable']} "
+                     f"| {fmt_number((row['loads'] or {}).get('mean_p95_abs_torque'))} | {ranges} |")
     return "\n".join(lines) + "\n"
 
 

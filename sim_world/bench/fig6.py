@@ -312,7 +312,7 @@ def paired_values(results: list[dict], a: str, b: str) -> tuple[np.ndarray, np.n
     return np.array([of_a[s] for s in seeds]), np.array([of_b[s] for s in seeds]), seeds
 
 
-def _ratio_check(results: list[dict], a: str, b: str, threshold: float, what: str = "mean",
+def ratio_check(results: list[dict], a: str, b: str, threshold: float, what: str = "mean",
                  seed: int = BOOTSTRAP_SEED) -> dict:
     """Ratio of a's to b's mean (what "mean") or standard error ("s.e.": the s.d. ratio on shared seeds)."""
     x, y, seeds = paired_values(results, a, b)
@@ -363,18 +363,18 @@ def targets(results: list[dict], seed: int = BOOTSTRAP_SEED) -> list[dict]:
         ("b", "amp-wave-phase escapes in >= 90 % of trials", [awp],
          lambda: [_rate_check(results, awp, 0.90, failures=False)]),
         ("c", "amp-wave-phase mean <= 0.6 x serpenoid's", [awp, serp],
-         lambda: [_ratio_check(results, awp, serp, 0.6, seed=seed)]),
+         lambda: [ratio_check(results, awp, serp, 0.6, seed=seed)]),
         ("d", f"amp-wave-phase mean <= 0.6 x the better CPG's ({cpg_name})", [awp, cpg],
-         lambda: [_ratio_check(results, awp, cpg, 0.6, seed=seed)]),
+         lambda: [ratio_check(results, awp, cpg, 0.6, seed=seed)]),
         ("e", f"amp-wave-phase s.e. below serpenoid's and the better CPG's ({cpg_name})", [awp, serp, cpg],
-         lambda: [_ratio_check(results, awp, serp, 1.0, "s.e.", seed),
-                  _ratio_check(results, awp, cpg, 1.0, "s.e.", seed)]),
+         lambda: [ratio_check(results, awp, serp, 1.0, "s.e.", seed),
+                  ratio_check(results, awp, cpg, 1.0, "s.e.", seed)]),
         ("f", "mean amp >= amp-wave >= amp-wave-phase", ["amp", "amp-wave", awp],
-         lambda: [_ratio_check(results, "amp-wave", "amp", 1.0, seed=seed),
-                  _ratio_check(results, awp, "amp-wave", 1.0, seed=seed)]),
+         lambda: [ratio_check(results, "amp-wave", "amp", 1.0, seed=seed),
+                  ratio_check(results, awp, "amp-wave", 1.0, seed=seed)]),
         ("g", "amp-wave-phase (half-wave windows) beats central and decentral", [awp, "central", "decentral"],
-         lambda: [_ratio_check(results, awp, "central", 1.0, seed=seed),
-                  _ratio_check(results, awp, "decentral", 1.0, seed=seed)]),
+         lambda: [ratio_check(results, awp, "central", 1.0, seed=seed),
+                  ratio_check(results, awp, "decentral", 1.0, seed=seed)]),
     ]
     out = []
     for key, claim, needed, checks in specs:
@@ -390,7 +390,8 @@ def targets(results: list[dict], seed: int = BOOTSTRAP_SEED) -> list[dict]:
 
 # --------------------------------------------------------------------------- tables
 
-def _fmt(x, spec: str = ".2f") -> str:
+def fmt_number(x, spec: str = ".2f") -> str:
+    """A table cell: the number formatted, or a dash for none or a non-finite one."""
     return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
 
 
@@ -406,7 +407,7 @@ def markdown_table(rows: list[dict], floor: float, seeds: list[int], board: str 
     for r in rows:
         lo, hi = r["ci95_cycles_per_meter"]
         lines.append(f"| {r['controller']} | {r['mean_cycles_per_meter']:.2f} [{lo:.2f}, {hi:.2f}] "
-                     f"| {_fmt(r['sem_cycles_per_meter'])} | {r['median_cycles_per_meter']:.2f} "
+                     f"| {fmt_number(r['sem_cycles_per_meter'])} | {r['median_cycles_per_meter']:.2f} "
                      f"| {r['ratio_to_slip_free']:.2f} | {r['escaped']}/{r['trials']} | {r['jams']} "
                      f"| {r['unstable']} | {r['mean_distance_m']:.2f} |")
     lines += ["", "Loads (N·m, per-trial p95 and max of |τ| over the joints, mean over trials) and "
@@ -418,9 +419,9 @@ def markdown_table(rows: list[dict], floor: float, seeds: list[int], board: str 
         ld, ex = r.get("loads") or {}, r.get("excursions")
         a = f"{ex['amplitude_min']:.2f}..{ex['amplitude_max']:.2f}" if ex else "–"
         w = f"{ex['omega_s_min']:.2f}..{ex['omega_s_max']:.2f}" if ex else "–"
-        lines.append(f"| {r['controller']} | {_fmt(ld.get('mean_p95_abs_torque'))} "
-                     f"| {_fmt(ld.get('mean_max_abs_torque'))} | {_fmt(ld.get('max_abs_torque'))} | {a} | {w} "
-                     f"| {_fmt(ex['phase_deviation_max'] if ex else None)} |")
+        lines.append(f"| {r['controller']} | {fmt_number(ld.get('mean_p95_abs_torque'))} "
+                     f"| {fmt_number(ld.get('mean_max_abs_torque'))} | {fmt_number(ld.get('max_abs_torque'))} | {a} | {w} "
+                     f"| {fmt_number(ex['phase_deviation_max'] if ex else None)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -435,13 +436,13 @@ def targets_table(found: list[dict]) -> str:
         if not t["checks"]:
             lines.append(f"| ({t['id']}) {t['claim']} | {verdict} | not run: {', '.join(t['missing'])} | | | |")
         for i, c in enumerate(t["checks"]):
-            ci = f" [{_fmt(c['ci95'][0])}, {_fmt(c['ci95'][1])}]" if c["ci95"] else ""
+            ci = f" [{fmt_number(c['ci95'][0])}, {fmt_number(c['ci95'][1])}]" if c["ci95"] else ""
             note = ""
             if "needs" in c:
                 note = (f"; its interval clears the threshold from {c['needs']}/{c['seeds']}" if c["needs"] is not None
                         else f"; its interval cannot clear the threshold with {c['seeds']} trials")
             head = f"({t['id']}) {t['claim']} | {verdict}" if i == 0 else " | "
-            lines.append(f"| {head} | {c['label']} | {_fmt(c['estimate'])}{ci}{note} "
+            lines.append(f"| {head} | {c['label']} | {fmt_number(c['estimate'])}{ci}{note} "
                          f"| {'≥' if c['side'] == 'at least' else '<'} {c['threshold']:g} "
                          f"| {'yes' if c['holds'] else 'no'} |")
     return "\n".join(lines) + "\n"
