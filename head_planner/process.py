@@ -23,7 +23,7 @@ broadcast streams and, when none of them speaks any more (the one that spoke las
 lost its token, or every one is older than ``--takeover-after``), takes over from the
 newest state it heard (dead-reckoned to now, head_planner.shape_state.advance_state)
 with the next epoch above the live ones. An active head that hears a higher epoch's
-stream speak steps down and follows. Streams silent for 0.4 s are forgotten
+stream speak, and a module follow it, steps down and follows. Streams silent for 0.4 s are forgotten
 (head_planner.rivals). Every such change is an ``EVENT`` line in the log.
 
 The head watches its robot (both modes, while active; ``watch_robot``): a module whose
@@ -347,8 +347,10 @@ class HeadProcess:
                   followed=msg.sender, followed_epoch=msg.epoch, reason=reason, shape_age=now - at)
 
     def rival(self, now: float) -> rivals.Stream | None:
-        """A head of a higher epoch that still speaks, heard more than once (head_planner.rivals.rival)."""
-        return rivals.rival(self.heads, self.epoch, now, self.args.takeover_after)
+        """A head of a higher epoch that still speaks, heard more than once, that a module follows
+        (head_planner.rivals.rival)."""
+        followed = {fb.shape_epoch for fb, at in self.last_feedback.values() if now - at <= self.silent_after}
+        return rivals.rival(self.heads, self.epoch, now, self.args.takeover_after, followed)
 
     def step_down(self, by: rivals.Stream, now: float) -> None:
         msg = by.msg
@@ -510,9 +512,10 @@ class RealtimeHead:
     """Fixed rate. Active: the fresh feedback of each module (NaN for the rest), step, broadcast.
 
     Standby: hear the other heads' broadcasts; take over when no head speaks (head_planner.rivals).
-    Active: step down for a higher epoch's head that speaks (heard twice). A transport.loop controller
-    under the Periodic policy: ``read`` gives the step's inputs (``()``: broadcast the state as
-    it is), or None for a standby that goes on following (``idle``: its status only).
+    Active: step down for a higher epoch's head that speaks (heard twice) and a module follows.
+    A transport.loop controller under the Periodic policy: ``read`` gives the step's inputs
+    (``()``: broadcast the state as it is), or None for a standby that goes on following
+    (``idle``: its status only).
     """
 
     def __init__(self, h: HeadProcess):

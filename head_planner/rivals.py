@@ -11,14 +11,15 @@ forged broadcast, or a burst, counts only for that long, whatever its epoch:
 - its claim is one more than the highest epoch still live (saturating at 2^64-1), so an
   epoch from a stream that stopped does not raise it after the stream is forgotten;
 - an active head steps down only for a stream of a higher epoch whose last two broadcasts
-  are recent: it still speaks, and one stray (or two far apart) is no rival.
+  are recent (it still speaks, and one stray, or two far apart, is no rival) and that a
+  module's fresh feedback names (a head the robot cannot hear is no rival).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Mapping, Protocol
+from typing import Collection, Mapping, Protocol
 
 from transport.messages import UINT64_MAX
 
@@ -124,11 +125,13 @@ def takeover_reason(heads: Heads, now: float, limit: float, gone: frozenset[str]
     return None
 
 
-def rival(heads: Heads, own: int, now: float, limit: float) -> Stream | None:
+def rival(heads: Heads, own: int, now: float, limit: float, followed: Collection[int]) -> Stream | None:
     """A stream an active head of epoch ``own`` steps down for: a higher epoch whose last two
-    broadcasts are at most ``limit`` s old, so two strays far apart are no rival; the highest such."""
-    found = [s for s in live(heads, now)
-             if s.msg.epoch > own and s.previous is not None and now - s.previous <= limit]
+    broadcasts are at most ``limit`` s old, so two strays far apart are no rival, and that a
+    module follows (``followed``: the epochs the modules' fresh feedback names), so a head the
+    robot cannot hear is no rival; the highest such."""
+    found = [s for s in live(heads, now) if s.msg.epoch > own and s.msg.epoch in followed
+             and s.previous is not None and now - s.previous <= limit]
     return max(found, key=lambda s: (s.msg.epoch, s.at), default=None)
 
 

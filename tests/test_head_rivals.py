@@ -88,17 +88,18 @@ def test_age_takeover_needs_every_head_quiet_and_the_witnesses_heard():
     assert takeover_reason(Heads(), 5.0, LIMIT, NOBODY_GONE, WITNESSES_OK) is None  # nobody to follow
 
 
-def test_an_active_head_steps_down_for_a_speaking_rival_stream_only():
+def test_an_active_head_steps_down_for_a_speaking_rival_stream_the_robot_follows_only():
     one = hear(Heads(), _b("rogue", 99, U64), 0.0, 0.0)
-    assert rival(one, 1, 0.001, LIMIT) is None  # one broadcast is a stray
+    assert rival(one, 1, 0.001, LIMIT, {1, U64}) is None  # one broadcast is a stray
     burst = hear(one, _b("rogue", 99, U64), 0.001, 0.001)
-    assert rival(burst, 1, 0.002, LIMIT).msg.sender == "rogue"
-    assert rival(burst, 1, 0.001 + LIMIT + 0.01, LIMIT) is None  # gone quiet: no rival
+    assert rival(burst, 1, 0.002, LIMIT, {1, U64}).msg.sender == "rogue"
+    assert rival(burst, 1, 0.002, LIMIT, {1}) is None  # no module follows it: the robot cannot hear it
+    assert rival(burst, 1, 0.001 + LIMIT + 0.01, LIMIT, {U64}) is None  # gone quiet: no rival
     spread = hear(hear(Heads(), _b("a", 1, 9), 0.0, 0.0), _b("b", 2, 9), 0.001, 0.001)
-    assert rival(spread, 1, 0.002, LIMIT) is None  # two one-message streams are not a head
-    assert rival(_stream(Heads(), "s", 3, 2, 0.0, 0.1), 2, 0.1, LIMIT) is None  # not higher
+    assert rival(spread, 1, 0.002, LIMIT, {9}) is None  # two one-message streams are not a head
+    assert rival(_stream(Heads(), "s", 3, 2, 0.0, 0.1), 2, 0.1, LIMIT, {2}) is None  # not higher
     strays = hear(one, _b("rogue", 99, U64), 0.39, 0.39)  # the same stream's second message, 0.39 s on
-    assert rival(strays, 1, 0.39, LIMIT) is None  # two strays far apart are no rival
+    assert rival(strays, 1, 0.39, LIMIT, {U64}) is None  # two strays far apart are no rival
 
 
 def test_invented_streams_are_bounded_and_the_speaking_head_kept():
