@@ -8,8 +8,9 @@ loop and the control update do not change (ros2_control's read/update/write).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import Protocol
+
+import msgspec
 
 from transport import keys
 from transport.inbox import Delivery, Inbox
@@ -23,9 +24,8 @@ from transport.staleness import DelayBaseline, NewerGate
 ENCODERS = "encoders"
 
 
-@dataclass(frozen=True)
-class Reading:
-    """One encoder read: motor and output angle (rad), the reading's time (s) and world tick."""
+class Reading(msgspec.Struct, frozen=True):
+    """One encoder read: motor and output angle (rad), the reading's time (s) and world tick (a Struct: one per frame)."""
 
     motor: float
     output: float

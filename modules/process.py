@@ -47,6 +47,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+import msgspec
+
 from head_planner.core.cpg import NeighborPhase as CoreNeighbor
 from head_planner.core.joints import DEFAULT_MODULES
 from modules import core
@@ -424,9 +426,8 @@ def _lockstep_neighbors(p: ModuleProcess, k: int, initial: dict | None):
 
 
 # -- realtime -------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RealtimeInputs:
-    """What one realtime update acts on, and why it runs."""
+class RealtimeInputs(msgspec.Struct, frozen=True):
+    """What one realtime update acts on, and why it runs (a Struct: one per update)."""
 
     reading: Any
     inputs: core.Inputs
@@ -456,6 +457,7 @@ class RealtimeModule:
         self.p = p
         spec = p.spec
         self.fallback = 1.5 * spec.dt
+        self.active, self.cpg = spec.is_active, spec.is_cpg
         self.start = self.last_act = self.last_wake = self.last_feedback = time.monotonic()
         self.neighbor_timeout = spec.deadlines.shape_grace
         self.used_shape: tuple | None = None
@@ -484,9 +486,9 @@ class RealtimeModule:
         if reading is None:
             self.last_act = now
             return None  # nothing to measure yet: no command, no feedback
-        entry = p.rx.newest_shape if spec.is_active else None
+        entry = p.rx.newest_shape if self.active else None
         shape_id = (entry[0].sender, entry[0].epoch, entry[0].seq) if entry is not None else None
-        new_shape = shape_id is not None and shape_id != self.used_shape and not spec.is_cpg
+        new_shape = shape_id is not None and shape_id != self.used_shape and not self.cpg
         new_frame = reading.tick != self.used_tick
         timer = now - self.last_act >= self.fallback
         if not (new_shape or new_frame or timer):
@@ -497,14 +499,17 @@ class RealtimeModule:
             shape, arrived = entry
             shape_age = now - arrived
             shape_t = shape.t + shape_age  # the head's time base, carried forward locally
-        nbs = []
-        for m in (spec.previous, spec.following):
-            got = p.rx.newest_neighbor.get(m) if m is not None else None
-            nbs.append(core_neighbor(got[0]) if got is not None and now - got[1] <= self.neighbor_timeout else None)
+        previous = following = None
+        if self.cpg:  # only a CPG module subscribes to its neighbours
+            previous, following = self._neighbor(spec.previous, now), self._neighbor(spec.following, now)
         inputs = core.Inputs(t=now - self.start, shape_t=shape_t, motor=reading.motor, output=reading.output,
                              shape=shape, shape_age=shape_age, encoder_age=now - reading.fresh_at,
-                             previous=nbs[0], following=nbs[1])
+                             previous=previous, following=following)
         return RealtimeInputs(reading, inputs, shape_id, shape_age, new_shape, new_frame, timer)
+
+    def _neighbor(self, m: int | None, now: float) -> CoreNeighbor | None:
+        got = self.p.rx.newest_neighbor.get(m) if m is not None else None
+        return core_neighbor(got[0]) if got is not None and now - got[1] <= self.neighbor_timeout else None
 
     def update(self, got: RealtimeInputs, now: float):
         self.p.state, out = core.update(self.p.spec, self.p.state, got.inputs)
@@ -516,22 +521,23 @@ class RealtimeModule:
         command = got.new_frame or got.timer
         if command:
             p.rate.tick(now)  # the control rate: updates on fresh encoders (or the timer) per second
-        if command and not spec.is_active:  # a straight joint: on change, else at PITCH_COMMAND_PERIOD
+        if command and not self.active:  # a straight joint: on change, else at PITCH_COMMAND_PERIOD
             command = pitch_command_due((out.mode, out.motor_angle), self.pitch_sent, now)
             if command:
                 self.pitch_sent = (out.mode, out.motor_angle, now)
         # the world tick of the reading used: the world refuses a position command made from old encoders
         # feedback at least once a period even with the head silent: a standby head judges by it
         # whether it still reaches the robot (head_planner.process takeover_reason)
-        feedback = got.new_shape or got.timer or spec.is_cpg or now - self.last_feedback >= spec.dt
-        if not spec.is_active:
+        feedback = got.new_shape or got.timer or self.cpg or now - self.last_feedback >= spec.dt
+        if not self.active:
             feedback = command  # no head waits for a straight joint's torque: monitoring, at its command rate
         p.publish(got.reading, got.inputs, out, got.reading.tick, now, command=command, feedback=feedback)
         self.used_shape, self.used_tick, self.last_act = got.shape_id, got.reading.tick, now
         if feedback:
             self.last_feedback = now
         if self.reopen_after:  # an input silent for long: a link Zenoh may never restore (docs/faults.md)
-            ages = {"encoders": got.inputs.encoder_age, **({"shape": got.shape_age} if spec.is_active else {})}
+            ages = {"encoders": got.inputs.encoder_age, "shape": got.shape_age} if self.active else \
+                {"encoders": got.inputs.encoder_age}
             why = self.watch.check(ages, now, self.resumed, p.linked, self.heard_by)
             self.resumed = False
             if why is not None:
