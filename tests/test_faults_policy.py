@@ -146,6 +146,24 @@ def test_a_partitioned_module_has_recovered_once_readmitted_and_working_again():
     assert abs(analyse_fault({"kind": "partition", "target": 2}, out, [0, 2, 4], {2: m2})["recovery_ms"] - 100.0) < 1e-6
 
 
+def test_a_rejoin_that_is_a_backlogs_moment_is_not_working_at_the_end():
+    # after the heal a moment's backlog makes module 2 ok for 0.3 s, then nothing comes again
+    from deploy.faultlab.faults import analyse_fault
+
+    head = [{"event": "module_dropped", "index": 2, "reason": "age", "t": 3.05},
+            {"event": "module_rejoined", "index": 2, "t": 5.1}]
+    m2 = [{"event": "status", "status": status, "t": t} for status, t in (
+        ("ok", 0.1), ("stale_encoders", 3.04), ("ok", 5.15), ("dead_reckoning", 5.4), ("stale_encoders", 5.45))]
+    world = [{"event": "stopped", "t": 12.0}]
+    out = {"scenario": {"standby": False}, "events": {"head": head, "m2": m2, "world": world},
+           "record": [{"t": 3.0, "action": "link_down", "target": "m2"},
+                      {"t": 5.0, "action": "link_up", "target": "m2"}]}
+    res = analyse_fault({"kind": "partition", "target": 2}, out, [0, 2, 4], {2: m2})
+    assert abs(res["recovery_ms"] - 150.0) < 1e-6 and res["working_at_end"] == 0.0, res
+    m2.append({"event": "status", "status": "ok", "t": 11.5})  # working again for the last 0.5 s
+    assert analyse_fault({"kind": "partition", "target": 2}, out, [0, 2, 4], {2: m2})["working_at_end"] == 0.5
+
+
 def test_the_table_tells_a_blow_up_stop_from_a_jam():
     from deploy.faultlab.faults import table
 

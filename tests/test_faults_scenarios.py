@@ -38,6 +38,7 @@ def test_a_module_cut_off_from_the_head_alone_rejoins_after_the_cut(tmp_path):
     cut = fault(row, "cut")
     assert cut["detection_ms"] is not None and cut["detection_ms"] <= 250, cut
     assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut  # typically 0.4-1.3 s
+    assert cut["working_at_end"] >= 0.5, cut  # and still working: not a backlog's moment
     assert not set(row["modules_safe_stopped"]) - {2}, row
 
 
@@ -57,6 +58,8 @@ def test_module_killed_frozen_partitioned_is_dropped_and_rejoins(tmp_path):
     # do not, the module reopens its session once one input has been silent for 2 s (docs/faults.md):
     # the run goes on 5 s past the partition, so that path has the time to show
     assert cut["recovery_ms"] is not None and cut["recovery_ms"] <= 2500, cut
+    # and still working at the end: a rejoin after a partition can be a backlog's moment, then nothing
+    assert all(f["working_at_end"] >= 0.5 for f in (kill, freeze, cut)), (kill, freeze, cut)
     # the resumed module acted on fresh data only: no position command from old encoders reached the world
     assert freeze["resumed_logged"]
     assert freeze["stale_after_resume"] == 0, freeze

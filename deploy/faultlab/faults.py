@@ -499,6 +499,14 @@ def status_at(events: list, t: float) -> str | None:
 
 #: the statuses of a module that is in the gait: its encoders fresh, the broadcast fresh or dead-reckoned
 WORKING = ("ok", "dead_reckoning")
+#: s before the world stops over which a fault's target must be working again (working_at_end)
+END_WINDOW = 1.0
+
+
+def working_share(events: list, a: float, b: float) -> float:
+    """The share of [a, b] a module spent in a WORKING status."""
+    spent = sum(time_in_status(events, s, b) - time_in_status(events, s, a) for s in WORKING)
+    return spent / (b - a) if b > a else 0.0
 
 
 def working_from(events: list, t: float) -> float | None:
@@ -616,6 +624,10 @@ def analyse_fault(f: dict, out: dict, active: list, modules: dict) -> dict:
             # are still stale sends feedback, and the head readmits it, before it is in the gait)
             working = rejoin and working_from(modules.get(target, []), rejoin["t"])
             res["recovery_ms"] = _ms(working, back)
+            # and still working: one rejoin can be a backlog's moment, then nothing again (docs/faults.md)
+            t_end = next((e["t"] for e in ev.get("world", []) if e["event"] == "stopped"), None)
+            if t_end is not None and end is not None and t_end - END_WINDOW > end:
+                res["working_at_end"] = round(working_share(modules.get(target, []), t_end - END_WINDOW, t_end), 2)
             if kind == "kill_restart":
                 res["restart_to_rejoin_ms"] = _ms(rejoin and rejoin["t"], end)
             if kind == "freeze":
