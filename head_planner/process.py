@@ -220,6 +220,7 @@ class HeadProcess:
         self.freshness: dict[int, Staleness] = {}  # active module -> freshness of its feedback
         self.used: frozenset[int] = frozenset()  # active modules whose torque is in the shape force
         self.heads = rivals.Heads()  # the other heads' broadcast streams (head_planner.rivals)
+        self.heard_logged: tuple | None = None  # (sender, inc, epoch) of the last heard_epoch line
         self.shape_pub = declare_control_publisher(session, self.broadcast_key())
         self.status_pub = declare_status_publisher(session, keys.head_status(self.robot))
         self.seq = {"shape": 0, "status": 0}
@@ -294,7 +295,9 @@ class HeadProcess:
     def hear_head(self, msg: messages.ShapeState | messages.CpgFeedback, now: float) -> None:
         """Another head's broadcast, kept in its stream; a higher epoch than any live one is logged."""
         at = self.delays.arrival(("head", msg.sender, msg.inc), msg.stamp, now)
-        if msg.epoch > rivals.top_epoch(self.heads, now):
+        # once per stream and epoch: a healed link's backlog is old and keeps no stream live
+        if msg.epoch > rivals.top_epoch(self.heads, now) and self.heard_logged != (msg.sender, msg.inc, msg.epoch):
+            self.heard_logged = (msg.sender, msg.inc, msg.epoch)
             log_event(self.log, "heard_epoch", now, epoch=msg.epoch, sender=msg.sender, own=self.epoch,
                       active=self.active)
         self.heads = rivals.hear(self.heads, msg, at, now)
