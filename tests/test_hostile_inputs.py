@@ -536,6 +536,11 @@ def test_a_module_keeps_taking_states_after_one_with_an_extreme_tick():
     assert rx.newest_shape[0].tick == 5
 
 
+def _tail(path, n: int = 8) -> list[str]:
+    """A node's last log lines, for a failure's message."""
+    return path.read_text(errors="replace").splitlines()[-n:] if path.exists() else [f"{path.name}: no log"]
+
+
 def _state_at(evs: list[dict], kind: str, field: str, t: float):
     value = None
     for e in evs:
@@ -587,7 +592,8 @@ def test_realtime_under_forged_and_junk_input_recovers_within_half_a_second(tmp_
     assert not result.get("partial"), result.get("reason")
     stops = [ev for ev in result["launch"]["events"] if ev[2].startswith(("stopped", "exited", "restart"))]
     assert sorted(ev[1] for ev in stops) == sorted(["head", *(f"module{i}" for i in range(N))]), stops
-    assert all(ev[2] == "stopped 0" for ev in stops), stops
+    unclean = [ev for ev in stops if ev[2] != "stopped 0"]
+    assert not unclean, (unclean, [ln for ev in unclean for ln in _tail(logs / f"{ev[1]}.log")])
     assert result["sim_time_s"] >= REALTIME_DURATION - 0.01  # the world ran to the end
     # safety: no command beyond the joint limit reached the world
     assert 0.0 < d["max_abs_command"] <= m.COMMAND_LIMIT
