@@ -23,8 +23,8 @@ broadcast streams and, when none of them speaks any more (the one that spoke las
 lost its token, or every one is older than ``--takeover-after``), takes over from the
 newest state it heard (dead-reckoned to now, head_planner.shape_state.advance_state)
 with the next epoch above the live ones. An active head that hears a higher epoch's
-stream speak, and a module follow it, steps down and follows. Streams silent for 0.4 s are forgotten
-(head_planner.rivals). Every such change is an ``EVENT`` line in the log.
+stream speak, and a module follow it, steps down and follows. Streams silent for 0.4 s
+are forgotten (head_planner.rivals). Every such change is an ``EVENT`` line in the log.
 
 The head watches its robot (both modes, while active; ``watch_robot``): a module whose
 feedback says it follows another epoch (``shape_epoch`` not the head's own), or whose
@@ -352,6 +352,8 @@ class HeadProcess:
     def rival(self, now: float) -> rivals.Stream | None:
         """A head of a higher epoch that still speaks, heard more than once, that a module follows
         (head_planner.rivals.rival)."""
+        if rivals.top_epoch(self.heads, now) <= self.epoch:
+            return None  # every tick: no live higher epoch, nothing to look up
         followed = {fb.shape_epoch for fb, at in self.last_feedback.values() if now - at <= self.silent_after}
         return rivals.rival(self.heads, self.epoch, now, self.args.takeover_after, followed)
 
