@@ -125,19 +125,29 @@ def bench_world_main(argv: list[str]) -> int:
           f"({len(plain.pegs_xy)}), "
           f"{plain.sim_time_s:.1f} s simulated in {plain.wall_time_s:.2f} s wall: "
           f"{plain.sim_time_s / plain.wall_time_s:.1f}x real time")
-    timers: dict[str, float] = {}
+    from sim_world.world import STEP_GROUP, Timers
+
+    # The share of the physics step, from a run that times that call alone: timing every call
+    # costs ~1 us each, 25 a physics step, which would inflate the denominator by a fifth.
+    step_only = Timers(only=(STEP_GROUP,))
+    start = time.perf_counter()
+    run_trial(config, timers=step_only)
+    wall = time.perf_counter() - start
+    physics = step_only[STEP_GROUP]
+    print(f"stepSimulation: {physics:.2f} s of {wall:.2f} s wall (only it timed): {100 * physics / wall:.1f} % "
+          f"(target >= 40 %); the rest is {(wall - physics) / physics:.2f}x the physics (target <= 1.5x)")
+    timers = Timers()
     start = time.perf_counter()
     timed_result = run_trial(config, timers=timers)
     total = time.perf_counter() - start
     n_steps = int(round(timed_result.sim_time_s / config.world.physics_dt))
-    print(f"where the time goes (instrumented rerun, {total:.2f} s wall, {n_steps} physics steps "
-          f"of {config.world.physics_dt * 1e3:.2f} ms, control at {1 / config.control_dt:.0f} Hz):")
+    print(f"where the time goes (every part timed, {total:.2f} s wall, the timers' own cost in the Python row; "
+          f"{n_steps} physics steps of {config.world.physics_dt * 1e3:.2f} ms, control at {1 / config.control_dt:.0f} Hz):")
     rows = sorted(timers.items(), key=lambda kv: -kv[1])
     rows.append(("Python: world loop, trial runner, metrics", total - sum(timers.values())))
     for name, seconds in rows:
         print(f"  {name:44s} {seconds:7.2f} s  {100 * seconds / total:5.1f} %  "
               f"{1e6 * seconds / n_steps:6.1f} us/physics step")
     world_only = total - timers.get("controller step", 0.0)
-    print(f"world alone (all but the controller step): {timed_result.sim_time_s / world_only:.1f}x real time "
-          f"(instrumented: timers add ~0.3 us per PyBullet call)")
+    print(f"world alone (all but the controller step): {timed_result.sim_time_s / world_only:.1f}x real time")
     return 0

@@ -24,7 +24,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -76,9 +76,24 @@ class EncoderReading:
     output: np.ndarray  # (n_modules,) rad
 
 
+#: the timers' group of PyBullet's physics step (`snake bench world` reports its share)
+STEP_GROUP = "stepSimulation (contacts + solver)"
+
+
+class Timers(dict):
+    """Wall seconds per group of timed calls (`timed`). `only`, if given, names the groups to
+    time; the other calls run bare, so a share is not inflated by the timers of the rest."""
+
+    def __init__(self, only: Iterable[str] | None = None) -> None:
+        super().__init__()
+        self.only = None if only is None else frozenset(only)
+
+
 def timed(function, timers: dict, key: str):
-    """`function`, accumulating its wall time into timers[key] (seconds). Lean, since the hot loop
-    makes 25 timed calls per physics step: a call that raises is not counted."""
+    """`function`, accumulating its wall time into timers[key] (seconds); `function` itself if
+    `timers` is a Timers that leaves `key` out. A call that raises is not counted."""
+    if isinstance(timers, Timers) and timers.only is not None and key not in timers.only:
+        return function
     clock = time.perf_counter
     timers.setdefault(key, 0.0)
 
@@ -187,7 +202,7 @@ class SnakeWorld:
         with `timers`, each is wrapped to time it (`snake bench world`)."""
         self._cid = cid
         calls = {
-            "_step": (pybullet.stepSimulation, "stepSimulation (contacts + solver)"),
+            "_step": (pybullet.stepSimulation, STEP_GROUP),
             "_push": (pybullet.applyExternalForce, "applyExternalForce"),
             "_set_joints": (pybullet.setJointMotorControlArray, "setJointMotorControlArray"),
             "_get_joints": (pybullet.getJointStates, "state reads"),
