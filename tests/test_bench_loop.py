@@ -52,8 +52,19 @@ def test_bench_loop_tiny(tmp_path):
     assert ours["head_step_us"]["n"] > 0 and 0 < ours["head_step_us"]["p50"] < 50_000
     assert set(ours["skipped_ticks"]) == {"head", "world", "module"}
     (q,) = d["ratios"]
-    assert q["fanin_p99"] == pytest.approx(ours["fanin"]["ms"]["p99"] / d["runs"][1]["fanin"]["ms"]["p99"], rel=1e-2)
-    assert "rss_le_40mb_4" in d["targets"] and "fan-in p99" in d["markdown"]
+    plain = d["runs"][1]
+    assert q["fanin_p99"] == pytest.approx(ours["fanin"]["ms"]["p99"] / plain["fanin"]["ms"]["p99"], rel=1e-2)
+    assert q["module_cpu"] == pytest.approx(ours["cpu_share"]["module_mean"] / plain["cpu_share"]["module_mean"],
+                                            rel=1e-2)
+    assert q["missed_over_plain"] == pytest.approx(
+        ours["fanin"]["missed_share"] - plain["fanin"]["missed_share"], abs=1e-5)
+    # the head's step against the controller bench of the same run, in wall and CPU time
+    assert ours["head_step_bench_us"] > 0 and 0 < ours["head_step_cpu_us"]["p50"] < 50_000
+    ratio = d["targets"]["head_step_ratio_4x100hz"]["value"]
+    assert ratio == pytest.approx(ours["head_step_us"]["p50"] / ours["head_step_bench_us"], rel=1e-2)
+    assert {"rss_le_40mb_4x100hz", "fanin_p99_ratio_4x100hz", "module_cpu_ratio_4x100hz",
+            "missed_over_plain_4x100hz"} <= set(d["targets"])
+    assert "fan-in p99" in d["markdown"] and "controller bench" in d["markdown"]
 
 
 def test_bench_scale_tiny(tmp_path):
@@ -67,4 +78,5 @@ def test_bench_scale_tiny(tmp_path):
     assert ls["distributed"]["realtime_factor"] > 0 and ls["in_process"]["realtime_factor"] > 0
     assert ls["distributed_over_in_process"] == pytest.approx(
         ls["distributed"]["realtime_factor"] / ls["in_process"]["realtime_factor"], rel=1e-2)
-    assert "lockstep_ge_3x" in d["targets"]
+    assert d["targets"]["lockstep_wall_ratio"]["value"] == pytest.approx(1 / ls["distributed_over_in_process"],
+                                                                         rel=1e-2)

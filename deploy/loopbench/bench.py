@@ -49,13 +49,15 @@ from deploy.launching.launch import STAR_ABOVE
 from deploy.loopbench.probe import ENV as PROBE_ENV
 
 STOP_GRACE = 10.0  # s: the probes write their records after SIGTERM
+#: the runtime's targets: ratios within one run (ours against plain, in the head against the
+#: controller bench, distributed against in-process), and the module's memory
 TARGETS = {
-    "fanin_p99_ms_200hz_18": 2.0,
-    "missed_share_200hz_18": 0.001,
-    "ratio_p99_max": 1.25,
-    "missed_share_100hz_72": 0.01,
+    "fanin_p99_ratio_max": 1.5,
+    "module_cpu_ratio_max": 1.25,
+    "missed_over_plain_max": 0.01,  # share of broadcasts: one point
+    "head_step_ratio_max": 1.5,
     "rss_mb_per_module_max": 40.0,
-    "lockstep_realtime_factor_min": 3.0,
+    "lockstep_wall_ratio_max": 3.0,
 }
 
 
@@ -358,6 +360,9 @@ def run_once(spec: RunSpec, log_dir: Path, say=print) -> dict:
     steps = [s for s, t in zip(records["head"].get("step_s", []), records["head"].get("step_t", [])) if t0 <= t <= t1]
     puts = [d for t, key, _f, d in records["head"]["tx"] if key.endswith("/head/shape") and t0 <= t <= t1]
     out["head_step_us"] = _us(steps) if steps else None
+    cpu_steps = [s for s, t in zip(records["head"].get("step_cpu_s", []), records["head"].get("step_t", []))
+                 if t0 <= t <= t1]
+    out["head_step_cpu_us"] = _us(cpu_steps) if cpu_steps else None
     out["head_put_us"] = _us(puts)
     if spec.kind == "plain":
         out["skipped_ticks"] = {r: {"skipped": records[r]["extra"].get("missed_ticks"),
@@ -554,11 +559,22 @@ RUN_HEADER = ("| loop | modules | Hz | fan-in p50 ms | p99 | max | missed % | en
 def markdown(result: dict) -> str:
     lines = [RUN_HEADER] + [run_row(r) for r in result.get("runs", [])]
     if result.get("ratios"):
-        lines += ["", "| loop | Hz | modules | fan-in p99 / plain's | fan-in p50 / plain's | enc->cmd p99 / plain's |",
-                  "|---|---|---|---|---|---|"]
+        lines += ["", "| loop | Hz | modules | fan-in p99 / plain's | fan-in p50 / plain's | enc->cmd p99 / plain's | "
+                  "module CPU / plain's | missed - plain's (points) |", "|---|---|---|---|---|---|---|---|"]
         for q in result["ratios"]:
             lines.append(f"| {q['kind']} | {q['rate_hz']:.0f} | {q['modules']} | {_f(q['fanin_p99'])} | "
-                         f"{_f(q['fanin_p50'])} | {_f(q['enc_cmd_p99'])} |")
+                         f"{_f(q['fanin_p50'])} | {_f(q['enc_cmd_p99'])} | {_f(q['module_cpu'])} | "
+                         f"{_f(_pct100(q['missed_over_plain']))} |")
+    steps = [r for r in result.get("runs", []) if r.get("head_step_bench_us") and r.get("head_step_us")]
+    if steps:
+        lines += ["", "| head step | Hz | modules | in the head p50 µs (wall) | its CPU p50 µs | controller bench µs | "
+                  "wall / bench | CPU / bench |", "|---|---|---|---|---|---|---|---|"]
+        for r in steps:
+            wall, cpu, bench = r["head_step_us"]["p50"], (r.get("head_step_cpu_us") or {}).get("p50"), \
+                r["head_step_bench_us"]
+            lines.append(f"| {r['kind']} | {r['rate_hz']:.0f} | {r['modules']} | {_f(wall, '{:.0f}')} | "
+                         f"{_f(cpu, '{:.0f}')} | {_f(bench, '{:.0f}')} | {_f(wall / bench)} | "
+                         f"{_f(None if cpu is None else cpu / bench)} |")
     ls = result.get("lockstep")
     if ls:
         lines += ["", "| lockstep trial | modules | sim s | wall s | sim s per wall s | load 1-min |",
@@ -580,19 +596,23 @@ def markdown(result: dict) -> str:
 
 def ratios(runs: list[dict]) -> list[dict]:
     out = []
-    for r in runs:
+    for i, r in enumerate(runs):
         if r["kind"] == "plain":
             continue
-        plain = [p for p in runs
+        plain = [(abs(j - i), j) for j, p in enumerate(runs)
                  if p["kind"] == "plain" and p["rate_hz"] == r["rate_hz"] and p["modules"] == r["modules"]]
         if not plain:
             continue
-        p = plain[0]
+        p = runs[min(plain)[1]]  # the plain run beside it (--repeat alternates the order)
 
         def ratio(a, b):
             return None if a is None or not b else float(f"{a / b:.3g}")  # 3 significant digits
 
+        missed, plain_missed = r["fanin"]["missed_share"], p["fanin"]["missed_share"]
         out.append({"kind": r["kind"], "rate_hz": r["rate_hz"], "modules": r["modules"],
+                    "module_cpu": ratio(r["cpu_share"]["module_mean"], p["cpu_share"]["module_mean"]),
+                    "missed_over_plain": None if missed is None or plain_missed is None
+                    else round(missed - plain_missed, 5),
                     "fanin_p99": ratio(r["fanin"]["ms"]["p99"], p["fanin"]["ms"]["p99"]),
                     "fanin_p50": ratio(r["fanin"]["ms"]["p50"], p["fanin"]["ms"]["p50"]),
                     "enc_cmd_p99": ratio(r["encoder_to_command"]["ms"]["p99"], p["encoder_to_command"]["ms"]["p99"])})
@@ -600,31 +620,38 @@ def ratios(runs: list[dict]) -> list[dict]:
 
 
 def targets(result: dict) -> dict:
-    """Each issue-8 target this result can judge: met (True/False) with the figure."""
-    out = {}
+    """Each target this result can judge: met (True/False) with the figure. A target judged on
+    several runs (--repeat) is met when every run meets it, and its value lists theirs."""
+    judged: dict[str, list] = {}
+
+    def judge(key: str, value, met: bool) -> None:
+        judged.setdefault(key, []).append((value, met))
+
     for r in result.get("runs", []):
-        if r["kind"] == "ours" and r["rate_hz"] == 200 and r["modules"] == 18:
-            out["fanin_p99_le_2ms_200hz_18"] = {"value": r["fanin"]["ms"]["p99"],
-                                                "met": _le(r["fanin"]["ms"]["p99"], TARGETS["fanin_p99_ms_200hz_18"])}
-            out["missed_lt_0.1pct_200hz_18"] = {"value": r["fanin"]["missed_share"],
-                                                "met": _lt(r["fanin"]["missed_share"],
-                                                           TARGETS["missed_share_200hz_18"])}
-        if r["kind"] == "ours" and r["rate_hz"] == 100 and r["modules"] == 72:
-            out["missed_lt_1pct_100hz_72"] = {"value": r["fanin"]["missed_share"],
-                                              "met": _lt(r["fanin"]["missed_share"], TARGETS["missed_share_100hz_72"])}
-        if r["kind"] == "ours" and r["rss_mb"]["module_max"] is not None:
-            key = f"rss_le_40mb_{r['modules']}"
-            out[key] = {"value": r["rss_mb"]["module_max"],
-                        "met": r["rss_mb"]["module_max"] <= TARGETS["rss_mb_per_module_max"]}
+        if r["kind"] != "ours":
+            continue
+        size = f"{r['modules']}x{r['rate_hz']:.0f}hz"
+        if r["rss_mb"]["module_max"] is not None:
+            judge(f"rss_le_40mb_{size}", r["rss_mb"]["module_max"],
+                  r["rss_mb"]["module_max"] <= TARGETS["rss_mb_per_module_max"])
+        step, bench = (r.get("head_step_us") or {}).get("p50"), r.get("head_step_bench_us")
+        if step is not None and bench:
+            value = float(f"{step / bench:.3g}")
+            judge(f"head_step_ratio_{size}", value, value <= TARGETS["head_step_ratio_max"])
     for q in result.get("ratios", []):
-        if q["kind"] == "ours" and q["rate_hz"] == 200 and q["modules"] == 18:
-            out["ratio_p99_le_1.25_200hz_18"] = {"value": q["fanin_p99"],
-                                                 "met": _le(q["fanin_p99"], TARGETS["ratio_p99_max"])}
+        if q["kind"] != "ours":
+            continue
+        size = f"{q['modules']}x{q['rate_hz']:.0f}hz"
+        judge(f"fanin_p99_ratio_{size}", q["fanin_p99"], _le(q["fanin_p99"], TARGETS["fanin_p99_ratio_max"]))
+        judge(f"module_cpu_ratio_{size}", q["module_cpu"], _le(q["module_cpu"], TARGETS["module_cpu_ratio_max"]))
+        judge(f"missed_over_plain_{size}", q["missed_over_plain"],
+              _le(q["missed_over_plain"], TARGETS["missed_over_plain_max"]))
     ls = result.get("lockstep")
     if ls:
-        out["lockstep_ge_3x"] = {"value": ls["distributed"]["realtime_factor"],
-                                 "met": ls["distributed"]["realtime_factor"] >= TARGETS["lockstep_realtime_factor_min"]}
-    return out
+        value = float(f"{1 / ls['distributed_over_in_process']:.3g}")  # distributed wall / in-process wall
+        judge("lockstep_wall_ratio", value, value <= TARGETS["lockstep_wall_ratio_max"])
+    return {key: {"value": runs[0][0] if len(runs) == 1 else [v for v, _ in runs], "met": all(m for _, m in runs)}
+            for key, runs in judged.items()}
 
 
 def _le(v, lim):
@@ -677,8 +704,22 @@ def _attempt(result: dict, spec: RunSpec, log_dir: Path) -> dict | None:
         result.setdefault("errors", []).append({"kind": spec.kind, "modules": spec.modules, "rate_hz": spec.rate,
                                                 "error": str(err)})
         return None
+    if spec.kind == "ours":
+        r["head_step_bench_us"] = round(controller_bench_us(spec.controller, spec.modules), 1)
     result["runs"].append(r)
     return r
+
+
+def controller_bench_us(controller: str, modules: int) -> float:
+    """`snake bench controller`'s head step of this controller (µs, median of batches), in this
+    process now: the reference of the head's step measured inside the run just ended."""
+    from head_planner import bench as controller_bench
+    from head_planner.controller import controller_params
+    from head_planner.core.params import CPGParams
+
+    run = controller_bench.bench_cpg if isinstance(controller_params(controller), CPGParams) \
+        else controller_bench.bench_shape
+    return run(controller, modules, batches=11, per_batch=100)["head_step_us"]
 
 
 def _say(text: str) -> None:

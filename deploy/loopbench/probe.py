@@ -34,7 +34,8 @@ class Recorder:
     def __init__(self):
         self.rx: list = []  # (t, key, payload bytes)
         self.tx: list = []  # (t after put, key, payload bytes, put duration s)
-        self.step_s: list = []  # head step durations
+        self.step_s: list = []  # head step durations (wall)
+        self.step_cpu_s: list = []  # the same steps' CPU time on the head's thread (no preemption in it)
         self.step_t: list = []  # when each step ended
         self.extra: dict = {}  # anything else the process wants in the record
 
@@ -48,7 +49,8 @@ class Recorder:
                 return None
             return {f: msg.get(f) for f in FIELDS if isinstance(msg, dict) and f in msg}
 
-        out: dict[str, Any] = {"pid": os.getpid(), "rx": [], "tx": [], "step_s": self.step_s, "step_t": self.step_t,
+        out: dict[str, Any] = {"pid": os.getpid(), "rx": [], "tx": [], "step_s": self.step_s,
+               "step_cpu_s": self.step_cpu_s, "step_t": self.step_t,
                "extra": self.extra}
         for t, key, payload in self.rx:
             f = fields(payload)
@@ -139,9 +141,10 @@ def time_head_step(rec: Recorder) -> None:
     original = hp.step
 
     def step(*args, **kwargs):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         out = original(*args, **kwargs)
         rec.step_s.append(time.perf_counter() - t0)
+        rec.step_cpu_s.append(time.thread_time() - c0)
         rec.step_t.append(time.monotonic())
         return out
 
