@@ -10,7 +10,17 @@ fresh data, so a flapping link does not flap the controller.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+
+
+def _changed(obj, **changes):
+    """A copy of a frozen dataclass with some fields changed: ``dataclasses.replace`` without its
+    ``__init__`` (a gate updates on every message; the copy's other fields were checked when made)."""
+    new = object.__new__(type(obj))
+    values = new.__dict__
+    values.update(obj.__dict__)
+    values.update(changes)
+    return new
 
 
 @dataclass(frozen=True)
@@ -37,7 +47,7 @@ class Staleness:
     def seen(self, now: float) -> "Staleness":
         """The state after data arrived at ``now``."""
         broken = self.last_seen is None or now - self.last_seen > self.timeout
-        return replace(self, last_seen=now, fresh_since=now if broken else self.fresh_since)
+        return _changed(self, last_seen=now, fresh_since=now if broken else self.fresh_since)
 
     def age(self, now: float) -> float:
         """Seconds since the last data (inf if none yet; never negative)."""
@@ -97,13 +107,13 @@ class NewerGate:
 
     def accept(self, inc: int, value: int, now: float) -> "NewerGate":
         """The gate after accepting ``value`` of ``inc`` at ``now`` (call only if :meth:`accepts`)."""
-        return replace(self, inc=inc, last=value, last_time=now)
+        return _changed(self, inc=inc, last=value, last_time=now)
 
     def refuse(self) -> "NewerGate":
-        return replace(self, refused=self.refused + 1)
+        return _changed(self, refused=self.refused + 1)
 
     def reset(self) -> "NewerGate":
-        return replace(self, inc=None, last=None, last_time=None)
+        return _changed(self, inc=None, last=None, last_time=None)
 
 
 @dataclass(frozen=True)
@@ -143,16 +153,16 @@ class DelayBaseline:
         """
         sample = now - stamp
         if self.baseline is None:
-            return replace(self, baseline=sample, updated=now)
+            return _changed(self, baseline=sample, updated=now)
         elapsed = 0.0 if self.updated is None else max(0.0, now - self.updated)
         allowed = self.baseline + self.drift * elapsed
         if sample >= allowed - self.max_step:
-            return replace(self, baseline=min(sample, allowed), updated=now)
+            return _changed(self, baseline=min(sample, allowed), updated=now)
         if self.pending is not None and self.pending_since is not None and abs(sample - self.pending) <= self.max_step:
             if now - self.pending_since >= self.confirm:
-                return replace(self, baseline=sample, updated=now, pending=None, pending_since=None)
-            return replace(self, baseline=allowed, updated=now, pending=min(sample, self.pending))
-        return replace(self, baseline=allowed, updated=now, pending=sample, pending_since=now)
+                return _changed(self, baseline=sample, updated=now, pending=None, pending_since=None)
+            return _changed(self, baseline=allowed, updated=now, pending=min(sample, self.pending))
+        return _changed(self, baseline=allowed, updated=now, pending=sample, pending_since=now)
 
     def excess(self, stamp: float, now: float) -> float:
         """Seconds later than the baseline (0 on time; call after :meth:`seen`)."""
