@@ -15,17 +15,16 @@ on the caller's thread (``Decoder.decode``).
 from __future__ import annotations
 
 import queue
-from dataclasses import dataclass
 
+import msgspec
 import zenoh
 
 from transport.messages import DEFAULT_MAX_BYTES
 from transport.session import RawSample
 
 
-@dataclass(frozen=True)
-class Delivery:
-    """A sample as received: which subscription (``tag``), the raw sample, arrival time."""
+class Delivery(msgspec.Struct, frozen=True):
+    """A sample as received: which subscription (``tag``) and the raw sample (a Struct: one per sample)."""
 
     tag: str
     raw: RawSample
@@ -54,9 +53,10 @@ class Inbox:
             if size() >= cap:
                 self.overflow += 1
                 return
-            n = len(sample.payload)
+            payload = sample.payload
+            n = len(payload)
             raw = RawSample(str(sample.key_expr), b"", n) if n > limit else \
-                RawSample(str(sample.key_expr), sample.payload.to_bytes())
+                RawSample(str(sample.key_expr), payload.to_bytes())
             put(Delivery(tag, raw))
 
         extra = {"allowed_origin": zenoh.Locality.REMOTE} if remote_only else {}

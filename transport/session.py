@@ -21,6 +21,7 @@ import logging
 from dataclasses import dataclass, field
 from typing import Any, Iterator
 
+import msgspec
 import zenoh
 
 from transport import keys, protocol
@@ -89,9 +90,9 @@ def declare_status_publisher(session: zenoh.Session, key: str) -> zenoh.Publishe
                                      congestion_control=zenoh.CongestionControl.DROP)
 
 
-@dataclass(frozen=True)
-class RawSample:
-    """A payload as received; ``oversize`` > 0 means it was too big and not copied."""
+class RawSample(msgspec.Struct, frozen=True):
+    """A payload as received; ``oversize`` > 0 means it was too big and not copied (a Struct: one per
+    sample, made on Zenoh's callback thread, at a seventh of a frozen dataclass's cost)."""
 
     key: str
     payload: bytes
