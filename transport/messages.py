@@ -151,9 +151,9 @@ class Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field
 
 def _windows_rule(m: "ShapeState") -> str | None:
     n = len(m.omega_s)
-    lengths = {"omega_s": n, "amplitude": len(m.amplitude), "omega_s_rate": len(m.omega_s_rate),
-               "amplitude_rate": len(m.amplitude_rate)}
-    if any(v != n for v in lengths.values()):
+    if not len(m.amplitude) == len(m.omega_s_rate) == len(m.amplitude_rate) == n:
+        lengths = {"omega_s": n, "amplitude": len(m.amplitude), "omega_s_rate": len(m.omega_s_rate),
+                   "amplitude_rate": len(m.amplitude_rate)}
         return "window lists differ in length: " + ", ".join(f"{k}={v}" for k, v in lengths.items())
     if len(m.edges) != n + 1:
         return f"edges has {len(m.edges)} values for {n} windows (needs W+1)"
@@ -392,7 +392,17 @@ def encode(msg: Message) -> bytes:
         raise MessageError(OUT_OF_RANGE, str(exc)) from None
     except (TypeError, ValueError) as exc:
         raise MessageError(WRONG_TYPE, str(exc)) from None
-    decode(data, type(msg), max_bytes=len(data))
+    # Constructing a Struct checks no type or range (only __post_init__ runs), so the bytes are
+    # decoded as a receiver would; the common case calls the type's Decoder directly.
+    cls = type(msg)
+    decoder = _DECODERS.get(cls)
+    if decoder is not None:
+        try:
+            if type(decoder.decode(data)) is cls:
+                return data
+        except Exception:  # noqa: BLE001 - decode below names the reason
+            pass
+    decode(data, cls, max_bytes=len(data))
     return data
 
 
