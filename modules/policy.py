@@ -173,6 +173,20 @@ class ReopenWatch:
         yet, a start-up, not a lost link); ``resumed``: the process was just frozen or starved;
         ``linked()``: the session has a link to some peer now (asked while every input is silent);
         ``heard_by``: input -> whether its sender subscribes to the module now (asked while it is silent)."""
+        if not (resumed or self.silent_since or self.unheard_since or self.cut_off
+                or self.unlinked_since is not None or self.linked_since is not None):
+            # The steady case, on every update: every input at most STEADY_AGE and lease old and none
+            # lost, nothing pending. The full pass below would only note when each began coming.
+            lease, after, steady_since = self.lease, self.after, self.steady_since
+            for name, age in ages.items():
+                if not (age <= STEADY_AGE and age <= lease and now - (now - age) <= after):
+                    break
+            else:
+                for name in ages:
+                    if name not in steady_since:
+                        steady_since[name] = now
+                self.attempts = 0
+                return None
         heard = {name: age for name, age in ages.items() if math.isfinite(age)}
         for name, age in heard.items():
             if resumed or age > STEADY_AGE:
