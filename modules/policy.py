@@ -187,6 +187,11 @@ class ReopenWatch:
                         steady_since[name] = now
                 self.attempts = 0
                 return None
+        return self._check_all(ages, now, resumed, linked, heard_by)
+
+    def _check_all(self, ages: dict[str, float], now: float, resumed: bool, linked,
+                   heard_by: Mapping[str, Callable[[], bool]] | None) -> str | None:
+        """``check`` without its steady-case shortcut (the same result and state in that case)."""
         heard = {name: age for name, age in ages.items() if math.isfinite(age)}
         for name, age in heard.items():
             if resumed or age > STEADY_AGE:

@@ -161,3 +161,34 @@ def test_an_input_silent_while_its_sender_no_longer_subscribes_reopens():
     w = ReopenWatch(2.0)  # just resumed from a freeze: the ages alone tell nothing
     assert all(w.check({"encoders": 3.0, "shape": 3.0}, 10.0 + 0.05 * k, resumed=True, heard_by=gone) is None
                for k in range(40))
+
+
+def test_the_steady_shortcut_of_reopen_watch_changes_no_decision_or_state():
+    # check() skips the full pass while every input is steady and nothing is pending; driven
+    # through gaps, cuts, freezes, resumes and unsubscribed senders, it must decide and remember
+    # exactly what the full pass alone does
+    import random
+
+    for seed in range(40):
+        rng = random.Random(seed)
+        after = 2.0 if seed % 4 else 0.15  # 0.15: a lease shorter than STEADY_AGE
+        fast, full = ReopenWatch(after), ReopenWatch(after)
+        last = {"encoders": 10.0, "shape": 10.0}
+        now, linked_up, subscribed, steady = 10.0, True, True, True
+        for _ in range(1500):
+            if rng.random() < 0.01:
+                steady = not steady  # long steady spells, and spells of gaps, cuts and freezes
+            now += 0.005 if steady else rng.choice((0.005, 0.01, 0.05, 0.3))
+            for name in last:
+                if steady or rng.random() < (0.9 if rng.random() < 0.7 else 0.02):
+                    last[name] = now - rng.choice((0.0, 0.001, 0.08, 0.1) if steady else (0.0, 0.1, 0.2))
+            if rng.random() < 0.05:
+                linked_up = not linked_up
+            if rng.random() < 0.03:
+                subscribed = not subscribed
+            ages = {name: (math.inf if rng.random() < 0.01 else now - t) for name, t in last.items()}
+            resumed = not steady and rng.random() < 0.02
+            by = {"encoders": lambda: subscribed, "shape": lambda: True}
+            got = fast.check(dict(ages), now, resumed, lambda: linked_up, by)
+            want = full._check_all(dict(ages), now, resumed, lambda: linked_up, by)
+            assert got == want and vars(fast) == vars(full), (seed, after, now)
