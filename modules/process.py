@@ -102,7 +102,7 @@ class Received:
         self.shapes[msg.tick] = (msg, now)
         if len(self.shapes) > _KEEP_TICKS:
             del self.shapes[min(self.shapes)]
-        if _newer(msg, now, self.newest_shape, (msg.sender, msg.inc), lambda old: (old.sender, old.inc)):
+        if _newer(msg, now, self.newest_shape, (msg.sender, msg.inc), _head_stream):
             self.newest_shape = (msg, now)
         return changed
 
@@ -111,7 +111,7 @@ class Received:
         by_tick[msg.tick] = (msg, now)
         if len(by_tick) > _KEEP_TICKS:
             del by_tick[min(by_tick)]
-        if _newer(msg, now, self.newest_neighbor.get(msg.index), msg.inc, lambda old: old.inc):
+        if _newer(msg, now, self.newest_neighbor.get(msg.index), msg.inc, _incarnation):
             self.newest_neighbor[msg.index] = (msg, now)
 
 
@@ -124,6 +124,14 @@ def _newer(msg: Any, now: float, newest: tuple[Any, float] | None, stream: objec
     if newest is None or stream != stream_of(newest[0]) or now - newest[1] > GATE_QUIET:
         return True
     return msg.tick >= newest[0].tick
+
+
+def _head_stream(msg: ShapeState) -> tuple:
+    return msg.sender, msg.inc
+
+
+def _incarnation(msg: NeighborPhase) -> int:
+    return msg.inc
 
 
 def core_neighbor(msg: NeighborPhase) -> CoreNeighbor:
@@ -147,7 +155,7 @@ class ModuleProcess:
         self.state = core.State()
         self.rate = RateMeter()
         self.seq = {"feedback": 0, "neighbor": 0}
-        self.last_sent: list = []  # the last tick's outputs, for re-sending
+        self.last_sent: tuple | None = None  # the last tick's (reading, out, tick, feedback, neighbour), for re-sending
         self.logged_status = "starting"
         self.delays = Baselines()  # per sender: how late each message came (realtime ages)
         self.ignored_heads: set = set()  # (sender, epoch) of lower epochs already logged
@@ -281,16 +289,16 @@ class ModuleProcess:
                                signed_torque=_clip(out.neighbor.signed_torque, TORQUE_LIMIT),
                                coupling_offset=out.neighbor.offset)
             self.neighbor_pub.put(encode(nb))
-        self.last_sent = [(reading, out, tick, fb, nb)]
+        self.last_sent = (reading, out, tick, fb, nb)
         if self.first_feedback:
             self.first_feedback = False
             log_event(self.log, "first_feedback", now, index=self.spec.index)
 
     def resend(self, now: float) -> None:
         """The last tick's messages again, with new sequence numbers (duplicates of a tick are ignored)."""
-        if not self.last_sent:
+        if self.last_sent is None:
             return
-        reading, out, tick, fb, nb = self.last_sent[0]
+        reading, out, tick, fb, nb = self.last_sent
         self.hw.write(out.motor_angle, out.mode, fb.t, tick)
         self.seq["feedback"] += 1
         if self.feedback_read:
@@ -487,7 +495,11 @@ class RealtimeModule:
             self.last_act = now
             return None  # nothing to measure yet: no command, no feedback
         entry = p.rx.newest_shape if self.active else None
-        shape_id = (entry[0].sender, entry[0].epoch, entry[0].seq) if entry is not None else None
+        if entry is not None:
+            newest = entry[0]
+            shape_id: tuple | None = (newest.sender, newest.epoch, newest.seq)
+        else:
+            shape_id = None
         new_shape = shape_id is not None and shape_id != self.used_shape and not self.cpg
         new_frame = reading.tick != self.used_tick
         timer = now - self.last_act >= self.fallback
