@@ -12,19 +12,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import msgspec
 
-def _changed(obj, **changes):
-    """A copy of a frozen dataclass with some fields changed: ``dataclasses.replace`` without its
-    ``__init__`` (a gate updates on every message; the copy's other fields were checked when made)."""
-    new = object.__new__(type(obj))
-    values = new.__dict__
-    values.update(obj.__dict__)
-    values.update(changes)
-    return new
+#: Staleness, NewerGate and DelayBaseline are frozen Structs: a new one per message, copied in C.
+_replace = msgspec.structs.replace
 
 
-@dataclass(frozen=True)
-class Staleness:
+class Staleness(msgspec.Struct, frozen=True):
     """Freshness of one input stream; update with :meth:`seen`, query with ``now``.
 
     ``timeout``: data older than this is stale (s). ``recover_after``: after a
@@ -47,7 +41,7 @@ class Staleness:
     def seen(self, now: float) -> "Staleness":
         """The state after data arrived at ``now``."""
         broken = self.last_seen is None or now - self.last_seen > self.timeout
-        return _changed(self, last_seen=now, fresh_since=now if broken else self.fresh_since)
+        return _replace(self, last_seen=now, fresh_since=now if broken else self.fresh_since)
 
     def age(self, now: float) -> float:
         """Seconds since the last data (inf if none yet; never negative)."""
@@ -69,8 +63,7 @@ class Staleness:
 GATE_QUIET = 0.25
 
 
-@dataclass(frozen=True)
-class NewerGate:
+class NewerGate(msgspec.Struct, frozen=True):
     """Accept a stream's messages only if newer (``seq``, ``tick``) within the followed incarnation.
 
     Rules, ``now`` the receiver's clock:
@@ -107,17 +100,16 @@ class NewerGate:
 
     def accept(self, inc: int, value: int, now: float) -> "NewerGate":
         """The gate after accepting ``value`` of ``inc`` at ``now`` (call only if :meth:`accepts`)."""
-        return _changed(self, inc=inc, last=value, last_time=now)
+        return _replace(self, inc=inc, last=value, last_time=now)
 
     def refuse(self) -> "NewerGate":
-        return _changed(self, refused=self.refused + 1)
+        return _replace(self, refused=self.refused + 1)
 
     def reset(self) -> "NewerGate":
-        return _changed(self, inc=None, last=None, last_time=None)
+        return _replace(self, inc=None, last=None, last_time=None)
 
 
-@dataclass(frozen=True)
-class DelayBaseline:
+class DelayBaseline(msgspec.Struct, frozen=True):
     """How late a message is, from its sender's ``stamp``, without synchronized clocks.
 
     A message's arrival time says nothing about its age when it waited in a
@@ -153,16 +145,16 @@ class DelayBaseline:
         """
         sample = now - stamp
         if self.baseline is None:
-            return _changed(self, baseline=sample, updated=now)
+            return _replace(self, baseline=sample, updated=now)
         elapsed = 0.0 if self.updated is None else max(0.0, now - self.updated)
         allowed = self.baseline + self.drift * elapsed
         if sample >= allowed - self.max_step:
-            return _changed(self, baseline=min(sample, allowed), updated=now)
+            return _replace(self, baseline=min(sample, allowed), updated=now)
         if self.pending is not None and self.pending_since is not None and abs(sample - self.pending) <= self.max_step:
             if now - self.pending_since >= self.confirm:
-                return _changed(self, baseline=sample, updated=now, pending=None, pending_since=None)
-            return _changed(self, baseline=allowed, updated=now, pending=min(sample, self.pending))
-        return _changed(self, baseline=allowed, updated=now, pending=sample, pending_since=now)
+                return _replace(self, baseline=sample, updated=now, pending=None, pending_since=None)
+            return _replace(self, baseline=allowed, updated=now, pending=min(sample, self.pending))
+        return _replace(self, baseline=allowed, updated=now, pending=sample, pending_since=now)
 
     def excess(self, stamp: float, now: float) -> float:
         """Seconds later than the baseline (0 on time; call after :meth:`seen`)."""
