@@ -76,20 +76,22 @@ class SimulatedHardware:
             self.decoder.counter.reject(delivery.raw.key, INCONSISTENT, now,
                                         f"frame of {msg.n_modules} modules, robot has {self.n_modules}")
             return False
-        if not self._ticks.accepts(msg.inc, msg.tick, now):
-            if not self._ticks.is_duplicate(msg.inc, msg.tick):  # not the world's resend of a tick read
-                self._ticks = self._ticks.refuse()
+        ticks, inc, tick = self._ticks, msg.inc, msg.tick
+        if not ticks.accepts(inc, tick, now):
+            if not ticks.is_duplicate(inc, tick):  # not the world's resend of a tick read
+                self._ticks = ticks = ticks.refuse()
                 self.decoder.counter.reject(delivery.raw.key, REPLAYED, now,
-                                            f"tick {msg.tick} after {self._ticks.last} (incarnation {msg.inc:#x})")
+                                            f"tick {tick} after {ticks.last} (incarnation {inc:#x})")
             return False
-        if self._ticks.last is not None and not (msg.inc == self._ticks.inc and msg.tick > self._ticks.last):
+        if ticks.last is not None and not (inc == ticks.inc and tick > ticks.last):
             self._sync += 1  # ticks start over: a restarted world, or a re-sync past an extreme tick
-            if msg.inc != self._ticks.inc:  # another process: its own clock
+            if inc != ticks.inc:  # another process: its own clock
                 self._delay = DelayBaseline()
-        self._ticks = self._ticks.accept(msg.inc, msg.tick, now)
-        self._delay = self._delay.seen(msg.stamp, now)
-        self._newest = Reading(msg.motor_angle[self.index], msg.output_angle[self.index], msg.t, msg.tick, now,
-                               self._delay.effective_arrival(msg.stamp, now), self._sync)
+        self._ticks = ticks.accept(inc, tick, now)
+        stamp, index = msg.stamp, self.index
+        self._delay = delay = self._delay.seen(stamp, now)
+        self._newest = Reading(msg.motor_angle[index], msg.output_angle[index], msg.t, tick, now,
+                               delay.effective_arrival(stamp, now), self._sync)
         self._fresh = True
         return True
 
