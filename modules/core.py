@@ -20,7 +20,8 @@ from head_planner.core.cpg import (
     CentralFeedback, NeighborPhase, Oscillator, initial_oscillators, nominal_offset, uniform_spacing,
 )
 from head_planner.core.joints import active_arc_length_list, joint_arc_length
-from head_planner.core.module_side import central_feedback, cpg_joint_update, joint_setpoint, plain_state, quick_replace
+from head_planner.core.module_side import central_feedback, cpg_joint_update, joint_setpoint, plain_from_message, \
+    quick_replace
 from head_planner.core.params import CPGParams, ShapeParams
 from head_planner.core.presets import controller_params
 from modules.policy import HOLDING, OK, STOP_MODES, Deadlines, command_mode, hold_angle, module_status
@@ -183,7 +184,7 @@ def _with_core_shape(state: State, msg: messages.ShapeState) -> State:
     key = (msg.sender, msg.epoch, msg.seq, msg.tick)
     if key == state.shape_key:
         return state
-    return quick_replace(state, {"core_shape": plain_state(msg), "shape_key": key})
+    return quick_replace(state, {"core_shape": plain_from_message(msg), "shape_key": key})
 
 
 def _cpg(spec: ModuleSpec, state: State, inputs: Inputs, torque: float) -> tuple[State, float, NeighborPhase]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass, fields
-from functools import cached_property
+from functools import lru_cache
 from typing import Sequence
 
 from head_planner.core.cpg import CentralFeedback, NeighborPhase, Oscillator, oscillator_step
@@ -48,16 +48,24 @@ class PlainShapeState:
     def travelling(self) -> bool:
         return self.basis in TRAVELLING_BASES
 
-    @cached_property
-    def edge_phases(self) -> list[float]:
+    @property
+    def edge_phases(self) -> Sequence[float]:
         """Phase at each window edge (window_edges.edge_phases)."""
-        return edge_phases(self.travelling, self.first_index, self.temporal_phase, self.omega_s, self.edges)
+        if self.basis in TRAVELLING_BASES:
+            return _travelling_edge_phases(self.first_index, len(self.edges))
+        return edge_phases(False, self.first_index, self.temporal_phase, self.omega_s, self.edges)
+
+
+@lru_cache(maxsize=256)
+def _travelling_edge_phases(first_index: int, n_edges: int) -> tuple[float, ...]:
+    """kπ at the edges of travelling windows: the same for every state with these windows, and
+    a module asks for them on every update (the index moves on by one per half-wave)."""
+    return tuple(edge_phases(True, first_index, 0.0, (), range(n_edges)))
 
 
 _FIELDS = tuple(f.name for f in fields(PlainShapeState))
 _SEQUENCES = frozenset(("edges",) + WINDOW_COLUMNS)
 _FLOAT_ONLY = frozenset({float})
-_CACHED = ("edge_phases",)  # PlainShapeState's cached_property
 
 
 def quick_replace(obj, changes: dict, cached: tuple = ()):
@@ -94,6 +102,14 @@ def plain_state(source) -> PlainShapeState:
     return state
 
 
+def plain_from_message(msg) -> PlainShapeState:
+    """plain_state of a strictly decoded ShapeState message, whose fields have the plain types
+    already (floats, an int, a str, tuples of floats): no conversion, on a module's path per state."""
+    state = object.__new__(PlainShapeState)
+    state.__dict__.update({name: getattr(msg, name) for name in _FIELDS})
+    return state
+
+
 def central_feedback(msg) -> CentralFeedback:
     """The centralized CPG feedback of a CpgFeedback message."""
     if not hasattr(msg, "mean_signed_torque"):
@@ -114,17 +130,17 @@ def advance_plain(state: PlainShapeState, params: ShapeParams, t: float) -> Plai
     changes = {"t": t, "temporal_phase": phase,
                "phase_deviation": state.phase_deviation + state.phase_deviation_rate * elapsed}
     if not state.travelling:
-        return quick_replace(state, changes, _CACHED)
+        return quick_replace(state, changes)
     pad = window_padding(params)
     if 0 <= head_window(phase, state.first_index) < len(state.omega_s):
         # Fast path for a module: same windows, re-anchored, while they still cover the body.
         edges = travelling_edges(phase, state.first_index, state.omega_s)
         if edges[0] <= -0.5 * pad:
-            return quick_replace(state, {**changes, "edges": tuple(edges)}, _CACHED)
+            return quick_replace(state, {**changes, "edges": tuple(edges)})
     columns = {name: getattr(state, name) for name in WINDOW_COLUMNS}
     first, cols, edges = maintain_windows(phase, state.first_index, columns, window_births(params), pad)
     return quick_replace(state, {**changes, "first_index": first, "edges": tuple(edges),
-                                 **{k: tuple(v) for k, v in cols.items()}}, _CACHED)
+                                 **{k: tuple(v) for k, v in cols.items()}})
 
 
 def joint_setpoint(state, params: ShapeParams, s: float, t: float) -> float:
