@@ -35,11 +35,18 @@ def _median_us(fn, batches: int, per_batch: int) -> float:
     return statistics.median(samples)
 
 
-def bench_shape(name: str, n_modules: int, batches: int, per_batch: int, dt: float = 0.005) -> dict:
+def head_stepper(name: str, n_modules: int, dt: float = 0.005):
+    """One forced head step of the named controller per call (random torques, a state 2 s into
+    a run for the shape-based ones), and the state it steps from (None for a CPG)."""
     joint_s = active_joint_arc_lengths(n_modules)
     params = controller_params(name)
-    assert isinstance(params, ShapeParams), f"{name} is not a shape-based controller"
     rng = np.random.default_rng(0)
+    if isinstance(params, CPGParams):
+        eps0 = nominal_offset(params, uniform_spacing(joint_s))
+        tau, angles = np.full(len(joint_s), 0.5), np.full(len(joint_s), 0.2)
+        central = CentralFeedback(eps0, 0.0, 0.0)
+        return (lambda: central_feedback_step(central, params, eps0, tau, angles, dt)), None
+    assert isinstance(params, ShapeParams), f"{name} is neither a CPG nor shape-based"
     state = initial_shape_state(params, joint_s, 0.0)
     for k in range(1, 400):
         state = head_step(state, params, joint_s, rng.normal(0, 1.5, len(joint_s)), k * dt, dt)
@@ -50,6 +57,28 @@ def bench_shape(name: str, n_modules: int, batches: int, per_batch: int, dt: flo
         st = box["state"]
         box["state"] = head_step(st, params, joint_s, tau, st.t + dt, dt)
 
+    return one_head_step, state
+
+
+def cold_head_step_us(name: str, n_modules: int, period: float, steps: int = 200) -> float:
+    """Median CPU time (µs) of one head step taken once per control ``period``, sleeping between
+    steps as a running head does. On a shared virtual machine a step after a sleep costs several
+    times a step taken back to back (the caches, and the core's own state, are gone)."""
+    step, _ = head_stepper(name, n_modules)
+    samples = []
+    for _ in range(steps):
+        time.sleep(period)
+        start = time.thread_time_ns()
+        step()
+        samples.append((time.thread_time_ns() - start) / 1e3)
+    return statistics.median(samples)
+
+
+def bench_shape(name: str, n_modules: int, batches: int, per_batch: int, dt: float = 0.005) -> dict:
+    joint_s = active_joint_arc_lengths(n_modules)
+    params = controller_params(name)
+    assert isinstance(params, ShapeParams), f"{name} is not a shape-based controller"
+    one_head_step, state = head_stepper(name, n_modules, dt)
     s_mid = float(joint_s[len(joint_s) // 2])
     head = _median_us(one_head_step, batches, per_batch)
     fresh = _median_us(lambda: joint_setpoint(state, params, s_mid, state.t), batches, per_batch)
@@ -65,9 +94,8 @@ def bench_cpg(name: str, n_modules: int, batches: int, per_batch: int, dt: float
     eps0 = nominal_offset(params, uniform_spacing(joint_s))
     osc = initial_oscillators(params, joint_s)
     msgs = [NeighborPhase(o.phase, 0.1, o.offset) for o in osc]
-    tau, angles = np.full(len(joint_s), 0.5), np.full(len(joint_s), 0.2)
     central = CentralFeedback(eps0, 0.0, 0.0)
-    head = _median_us(lambda: central_feedback_step(central, params, eps0, tau, angles, dt), batches, per_batch)
+    head = _median_us(head_stepper(name, n_modules, dt)[0], batches, per_batch)
     module = _median_us(lambda: oscillator_step(osc[4], params, eps0, 0.5, 0.2, msgs[3], msgs[5], central, dt),
                         batches, per_batch)
     return {"controller": name, "head_step_us": head, "module_setpoint_us": module,

@@ -60,6 +60,7 @@ def test_bench_loop_tiny(tmp_path):
         ours["fanin"]["missed_share"] - plain["fanin"]["missed_share"], abs=1e-5)
     # the head's step against the controller bench of the same run, in wall and CPU time
     assert ours["head_step_bench_us"] > 0 and 0 < ours["head_step_cpu_us"]["p50"] < 50_000
+    assert ours["head_step_cold_bench_us"] > 0
     ratio = d["targets"]["head_step_ratio_4x100hz"]["value"]
     assert ratio == pytest.approx(ours["head_step_us"]["p50"] / ours["head_step_bench_us"], rel=1e-2)
     assert {"rss_le_40mb_4x100hz", "fanin_p99_ratio_4x100hz", "module_cpu_ratio_4x100hz",

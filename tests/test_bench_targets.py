@@ -34,3 +34,14 @@ def test_each_run_of_ours_is_compared_with_the_plain_run_beside_it():
 def test_lockstep_target_is_the_wall_time_ratio():
     judged = targets({"runs": [], "lockstep": {"distributed_over_in_process": 0.25}})
     assert judged["lockstep_wall_ratio"] == {"value": pytest.approx(4.0), "met": False}
+
+
+def test_the_head_step_references_step_the_controller():
+    from head_planner.bench import cold_head_step_us, head_stepper
+
+    step, state = head_stepper("amp-wave-phase", 18)
+    assert state is not None and state.n_windows > 1
+    step()  # a step from the state 2 s into a run
+    cpg_step, cpg_state = head_stepper("cpg-central", 18)
+    assert cpg_state is None and cpg_step() is not None
+    assert 0 < cold_head_step_us("amp-wave-phase", 18, period=0.001, steps=5) < 1e6

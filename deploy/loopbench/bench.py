@@ -568,13 +568,15 @@ def markdown(result: dict) -> str:
     steps = [r for r in result.get("runs", []) if r.get("head_step_bench_us") and r.get("head_step_us")]
     if steps:
         lines += ["", "| head step | Hz | modules | in the head p50 µs (wall) | its CPU p50 µs | controller bench µs | "
-                  "wall / bench | CPU / bench |", "|---|---|---|---|---|---|---|---|"]
+                  "wall / bench | one step a period, alone: CPU µs | in the head CPU / that |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for r in steps:
             wall, cpu, bench = r["head_step_us"]["p50"], (r.get("head_step_cpu_us") or {}).get("p50"), \
                 r["head_step_bench_us"]
+            cold = r.get("head_step_cold_bench_us")
             lines.append(f"| {r['kind']} | {r['rate_hz']:.0f} | {r['modules']} | {_f(wall, '{:.0f}')} | "
-                         f"{_f(cpu, '{:.0f}')} | {_f(bench, '{:.0f}')} | {_f(wall / bench)} | "
-                         f"{_f(None if cpu is None else cpu / bench)} |")
+                         f"{_f(cpu, '{:.0f}')} | {_f(bench, '{:.0f}')} | {_f(wall / bench)} | {_f(cold, '{:.0f}')} | "
+                         f"{_f(None if cpu is None or not cold else cpu / cold)} |")
     ls = result.get("lockstep")
     if ls:
         lines += ["", "| lockstep trial | modules | sim s | wall s | sim s per wall s | load 1-min |",
@@ -705,21 +707,24 @@ def _attempt(result: dict, spec: RunSpec, log_dir: Path) -> dict | None:
                                                 "error": str(err)})
         return None
     if spec.kind == "ours":
-        r["head_step_bench_us"] = round(controller_bench_us(spec.controller, spec.modules), 1)
+        warm, cold = controller_bench_us(spec.controller, spec.modules, 1.0 / spec.rate)
+        r["head_step_bench_us"], r["head_step_cold_bench_us"] = round(warm, 1), round(cold, 1)
     result["runs"].append(r)
     return r
 
 
-def controller_bench_us(controller: str, modules: int) -> float:
-    """`snake bench controller`'s head step of this controller (µs, median of batches), in this
-    process now: the reference of the head's step measured inside the run just ended."""
+def controller_bench_us(controller: str, modules: int, period: float) -> tuple[float, float]:
+    """The head step of this controller in this process now (µs): `snake bench controller`'s
+    figure (back to back, the median of batches), the reference of the step measured inside
+    the run just ended, and the CPU time of a step taken once per ``period`` (1 s of them)."""
     from head_planner import bench as controller_bench
     from head_planner.controller import controller_params
     from head_planner.core.params import CPGParams
 
     run = controller_bench.bench_cpg if isinstance(controller_params(controller), CPGParams) \
         else controller_bench.bench_shape
-    return run(controller, modules, batches=11, per_batch=100)["head_step_us"]
+    warm = run(controller, modules, batches=11, per_batch=100)["head_step_us"]
+    return warm, controller_bench.cold_head_step_us(controller, modules, period, steps=int(round(1.0 / period)))
 
 
 def _say(text: str) -> None:
