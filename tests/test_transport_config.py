@@ -25,6 +25,7 @@ def test_defaults_are_peer_loopback_hub_no_multicast_short_lease():
     assert s["transport/link/tx/keep_alive"] == 4
     assert s[config.REAL_TIME_QUEUE_KEY] == 16  # Zenoh's 2 dropped control messages of starved senders
     assert s[config.BATCH_SIZE_KEY] == 8192
+    assert s[config.RX_BUFFER_KEY] == 16384  # two batches, not Zenoh's 64 kB per link
 
 
 def test_every_endpoint_is_explicit_loopback_by_default():
@@ -69,10 +70,11 @@ def test_file_then_flags(tmp_path):
       // comments and trailing commas: JSON5
       mode: 'peer',
       listen: { endpoints: ['tcp/127.0.0.1:7300'], },
-      transport: { link: { tx: { lease: 3000, queue: { size: { real_time: 4 } } } } },
+      transport: { link: { tx: { lease: 3000, batch_size: 4096, queue: { size: { real_time: 4 } } } } },
     }""")
     s = conf_for(["--config", str(f)])
     assert s[config.REAL_TIME_QUEUE_KEY] == 4  # the file's explicit queue wins
+    assert s[config.RX_BUFFER_KEY] == 8192  # two of the file's batches
     assert s["listen/endpoints"] == ["tcp/127.0.0.1:7300"]
     assert s["connect/endpoints"] == [config.DEFAULT_HUB]
     assert s["transport/link/tx/lease"] == 3000  # the file's explicit lease wins

@@ -18,7 +18,8 @@ to 1 s (keep-alive every lease/4) so a frozen or cut-off peer is dropped
 within about a second; processes still check the age of every input. Each
 link may queue 16 control (REAL_TIME) batches instead of 2, so a tx thread
 starved for a few ms delays control messages instead of dropping them; batches
-are 8 kB instead of 64 kB (peers use the smaller of their two sizes).
+are 8 kB instead of 64 kB (peers use the smaller of their two sizes), and each
+link's receive buffer holds two of them instead of 64 kB.
 
 Precedence: flags > ``--config`` file > these defaults > Zenoh's defaults. A
 key the file leaves at Zenoh's default counts as not set.
@@ -50,8 +51,13 @@ DEFAULT_REAL_TIME_QUEUE = 16
 #: Bytes per batch (Zenoh: 65535). Our largest message is about 2.3 kB (72 modules' encoders;
 #: larger ones are fragmented), and 8 kB batches keep the deeper queue's memory small.
 DEFAULT_BATCH_SIZE = 8192
+#: Batches each link's receive buffer holds (Zenoh: 65535 bytes, whatever the batch size). It is
+#: allocated per link: at 18 modules, about 25 links a process, 64 kB put a module at 41.2 MB
+#: resident and 16 kB at 40.0 MB (`snake bench loop`); the queues' batches are made lazily.
+RX_BUFFER_BATCHES = 2
 REAL_TIME_QUEUE_KEY = "transport/link/tx/queue/size/real_time"
 BATCH_SIZE_KEY = "transport/link/tx/batch_size"
+RX_BUFFER_KEY = "transport/link/rx/buffer_size"
 MODES = ("peer", "client", "router")
 MULTICAST_KEY = "scouting/multicast/enabled"
 _ZENOH_DEFAULT_LEASE_MS = 10000
@@ -220,6 +226,8 @@ def build_config(s: SessionSettings) -> zenoh.Config:
     for key, ours in ((REAL_TIME_QUEUE_KEY, DEFAULT_REAL_TIME_QUEUE), (BATCH_SIZE_KEY, DEFAULT_BATCH_SIZE)):
         if _get(conf, key) == _get(zenoh_default, key):
             _set(conf, key, ours, path)
+    if _get(conf, RX_BUFFER_KEY) == _get(zenoh_default, RX_BUFFER_KEY):  # room for whole batches, whichever size
+        _set(conf, RX_BUFFER_KEY, RX_BUFFER_BATCHES * _get(conf, BATCH_SIZE_KEY), path)
 
     lease = _get(conf, "transport/link/tx/lease")
     if s.lease_ms is not None:
@@ -234,7 +242,7 @@ def summary(conf: zenoh.Config) -> dict:
     return {k: _get(conf, k) for k in (
         "mode", "listen/endpoints", "connect/endpoints", MULTICAST_KEY,
         "scouting/gossip/enabled", "transport/link/tx/lease", "transport/link/tx/keep_alive",
-        REAL_TIME_QUEUE_KEY, BATCH_SIZE_KEY)}
+        REAL_TIME_QUEUE_KEY, BATCH_SIZE_KEY, RX_BUFFER_KEY)}
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
