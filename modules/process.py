@@ -61,7 +61,7 @@ from transport.inbox import Delivery, Inbox
 from transport.liveliness import declare_alive
 from transport.messages import TORQUE_LIMIT, TWO_PI, CpgFeedback, ModuleFeedback, NeighborPhase, ShapeState
 from transport.rejections import RejectionCounter
-from transport.runtime import RateMeter, StopFlag, log_event, setup_logging
+from transport.runtime import EXIT_WITHIN, RateMeter, StopFlag, exit_within, log_event, setup_logging
 from transport.messages import INCARNATION, encode, replace as replace_message
 from transport.staleness import GATE_QUIET, Baselines
 from transport.session import ConfigError, Decoder, add_config_arguments, close_session, config_from_args, \
@@ -614,7 +614,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"snake module: error: {err}", file=sys.stderr)
         return 2
-    p = None
+    p, code = None, 0
     try:
         p = ModuleProcess(session, spec, args.robot, args, log, conf)
         log.info("up: robot %s, %s, %s at %.0f Hz, %s joint, safe stop %s", args.robot, args.controller,
@@ -630,12 +630,13 @@ def main(argv: list[str] | None = None) -> int:
                       loop_rate_hz=p.rate.rate(), reopens=p.reopens)
     except ConfigError as err:  # a reopen that could not open
         print(f"snake module: error: {err}", file=sys.stderr)
-        return 2
+        code = 2
     finally:
+        exit_within(EXIT_WITHIN, log, code)
         last = p.session if p is not None else session
         if last is not None:
             close_session(last)
-    return 0
+    return code
 
 
 if __name__ == "__main__":

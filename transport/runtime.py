@@ -7,10 +7,31 @@ tokens withdrawn) instead of dying inside a Zenoh call.
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
+
+#: s a process may take to close its session and exit once its loop has stopped (below the
+#: launcher's 5 s between SIGTERM and SIGKILL)
+EXIT_WITHIN = 3.0
+
+
+def exit_within(limit: float, log: logging.Logger, code: int = 0) -> None:
+    """From now on, end the process with ``code`` after ``limit`` s even if closing its session
+    or the interpreter's exit hangs: a peer that stops reading can hold Zenoh's close for its
+    whole timeout, and Zenoh's callback threads are not daemons. Call it once the loop's outcome
+    is logged and written; the warning says that the exit was cut short."""
+
+    def expire() -> None:
+        time.sleep(limit)
+        log.warning("exit: still closing %.1f s after the loop stopped; leaving without waiting", limit)
+        logging.shutdown()
+        os._exit(code)
+
+    threading.Thread(target=expire, name="exit-within", daemon=True).start()
 
 
 class StopFlag:

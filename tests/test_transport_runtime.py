@@ -1,0 +1,24 @@
+"""transport.runtime.exit_within: a process whose exit hangs still ends, with its own code."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+
+EXIT_HANG = """
+import logging, sys, threading
+from transport.runtime import exit_within
+logging.basicConfig(level=logging.INFO, stream=sys.stderr)
+threading.Thread(target=threading.Event().wait).start()  # a non-daemon thread that never ends, as a stuck close
+exit_within(0.3, logging.getLogger("p"), int(sys.argv[1]))
+print("out", flush=True)
+"""
+
+
+@pytest.mark.parametrize("code", [0, 1])
+def test_an_exit_that_hangs_ends_within_its_limit_with_the_process_code(code):
+    proc = subprocess.run([sys.executable, "-c", EXIT_HANG, str(code)], capture_output=True, text=True, timeout=20)
+    assert proc.returncode == code and proc.stdout == "out\n"
+    assert "exit: still closing 0.3 s after the loop stopped" in proc.stderr
