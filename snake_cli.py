@@ -105,6 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"snake: unknown command {command!r}\n{_usage()}", file=sys.stderr)
         return 2
+    from transport.runtime import own_process_exit
+
+    own_process_exit()  # this process is the command's: its exit may be bounded (transport.runtime.exit_within)
     try:
         return int(_load(target)(rest) or 0)
     except KeyboardInterrupt:

@@ -9,9 +9,11 @@ import pytest
 
 EXIT_HANG = """
 import logging, sys, threading
-from transport.runtime import exit_within
+from transport.runtime import exit_within, own_process_exit
 logging.basicConfig(level=logging.INFO, stream=sys.stderr)
 threading.Thread(target=threading.Event().wait).start()  # a non-daemon thread that never ends, as a stuck close
+exit_within(0.1, logging.getLogger("p"), 7)  # not the command's process: no effect
+own_process_exit()
 exit_within(0.3, logging.getLogger("p"), int(sys.argv[1]))
 print("out", flush=True)
 """

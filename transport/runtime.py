@@ -17,13 +17,23 @@ from dataclasses import dataclass
 #: s a process may take to close its session and exit once its loop has stopped (below the
 #: launcher's 5 s between SIGTERM and SIGKILL)
 EXIT_WITHIN = 3.0
+_exit_owner = {"process": False}  # set by the `snake` entry point, which owns its process
+
+
+def own_process_exit() -> None:
+    """This process is the `snake` command's: exit_within may end it. (A test that calls a main()
+    in its own process must not be ended by it, nor a wrapper that writes records at exit.)"""
+    _exit_owner["process"] = True
 
 
 def exit_within(limit: float, log: logging.Logger, code: int = 0) -> None:
     """From now on, end the process with ``code`` after ``limit`` s even if closing its session
     or the interpreter's exit hangs: a peer that stops reading can hold Zenoh's close for its
     whole timeout, and Zenoh's callback threads are not daemons. Call it once the loop's outcome
-    is logged and written; the warning says that the exit was cut short."""
+    is logged and written; the warning says that the exit was cut short. Only in a process that
+    the `snake` command owns (own_process_exit)."""
+    if not _exit_owner["process"]:
+        return
 
     def expire() -> None:
         time.sleep(limit)
