@@ -128,7 +128,7 @@ def bench_world_main(argv: list[str]) -> int:
     from sim_world.world import STEP_GROUP, Timers
 
     # The share of the physics step, from a run that times that call alone: timing every call
-    # costs ~1 us each, 25 a physics step, which would inflate the denominator by a fifth.
+    # (25 a physics step) adds its wrappers to the denominator (2-8 % of the wall time measured).
     step_only = Timers(only=(STEP_GROUP,))
     start = time.perf_counter()
     run_trial(config, timers=step_only)
