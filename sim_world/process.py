@@ -361,19 +361,20 @@ def main(argv: list[str] | None = None) -> int:
             result = run_loop(config, init, source, omega_t, wall0=wall0, on_tick=Progress(source, link, config.duration))
         finally:
             link.close()
-    out = result.to_json()  # the keys of `snake trial`, plus one of our own
-    out["distributed"] = {"mode": args.mode, "rejected": dict(link.counter.by_reason()),
-                          "stopped": bool(stop)}
-    if isinstance(source, RealtimeSource):
-        out["distributed"].update(missed_ticks=source.clock.missed, stale_commands=source.stale,
-                                  max_abs_command=source.max_abs_command, modes_applied=source.modes,
-                                  superseded=link.superseded, stalls=source.stalls.count,
-                                  longest_stall_s=source.stalls.longest)
-    log_event(log, "stopped", rejected=out["distributed"]["rejected"],
-              **{k: out["distributed"][k]
-                 for k in ("missed_ticks", "stale_commands", "max_abs_command", "superseded", "stalls",
-                           "longest_stall_s")
-                 if k in out["distributed"]})
+        # logged before the session's close, which can take a while (as the head and the modules do)
+        out = result.to_json()  # the keys of `snake trial`, plus one of our own
+        out["distributed"] = {"mode": args.mode, "rejected": dict(link.counter.by_reason()),
+                              "stopped": bool(stop)}
+        if isinstance(source, RealtimeSource):
+            out["distributed"].update(missed_ticks=source.clock.missed, stale_commands=source.stale,
+                                      max_abs_command=source.max_abs_command, modes_applied=source.modes,
+                                      superseded=link.superseded, stalls=source.stalls.count,
+                                      longest_stall_s=source.stalls.longest)
+        log_event(log, "stopped", rejected=out["distributed"]["rejected"],
+                  **{k: out["distributed"][k]
+                     for k in ("missed_ticks", "stale_commands", "max_abs_command", "superseded", "stalls",
+                               "longest_stall_s")
+                     if k in out["distributed"]})
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=1))

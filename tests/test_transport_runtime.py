@@ -24,3 +24,18 @@ def test_an_exit_that_hangs_ends_within_its_limit_with_the_process_code(code):
     proc = subprocess.run([sys.executable, "-c", EXIT_HANG, str(code)], capture_output=True, text=True, timeout=20)
     assert proc.returncode == code and proc.stdout == "out\n"
     assert "exit: still closing 0.3 s after the loop stopped" in proc.stderr
+
+
+GIL_HELD = """
+import logging, re, sys
+from transport.runtime import exit_within, own_process_exit
+own_process_exit()
+exit_within(0.3, logging.getLogger("p"), 0)
+re.match(r"(a+)+$", "a" * 64 + "b")  # holds the GIL for ever, as a stuck call that never releases it
+"""
+
+
+def test_an_exit_stuck_holding_the_gil_ends_with_every_threads_stack():
+    proc = subprocess.run([sys.executable, "-c", GIL_HELD], capture_output=True, text=True, timeout=20)
+    assert proc.returncode == 1
+    assert "Timeout" in proc.stderr and 'File "<string>", line 6' in proc.stderr

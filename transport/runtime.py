@@ -6,6 +6,7 @@ tokens withdrawn) instead of dying inside a Zenoh call.
 """
 from __future__ import annotations
 
+import faulthandler
 import logging
 import os
 import signal
@@ -42,6 +43,9 @@ def exit_within(limit: float, log: logging.Logger, code: int = 0) -> None:
         os._exit(code)
 
     threading.Thread(target=expire, name="exit-within", daemon=True).start()
+    # if a call holds the GIL while it waits (nothing above can run then), faulthandler's own
+    # thread writes every thread's stack to stderr and exits with status 1
+    faulthandler.dump_traceback_later(limit + 1.0, exit=True)
 
 
 class StopFlag:
