@@ -60,6 +60,11 @@ def head_stepper(name: str, n_modules: int, dt: float = 0.005):
     return one_head_step, state
 
 
+def warm_head_step_us(name: str, n_modules: int, batches: int, per_batch: int) -> float:
+    """The head step's µs, back to back (the median of batches): this bench's figure."""
+    return _median_us(head_stepper(name, n_modules)[0], batches, per_batch)
+
+
 def cold_head_step_us(name: str, n_modules: int, period: float, steps: int = 200) -> float:
     """Median CPU time (µs) of one head step taken once per control ``period``, sleeping between
     steps as a running head does. On a shared virtual machine a step after a sleep costs several
@@ -79,6 +84,7 @@ def bench_shape(name: str, n_modules: int, batches: int, per_batch: int, dt: flo
     params = controller_params(name)
     assert isinstance(params, ShapeParams), f"{name} is not a shape-based controller"
     one_head_step, state = head_stepper(name, n_modules, dt)
+    assert state is not None, "a shape-based head steps from a state"
     s_mid = float(joint_s[len(joint_s) // 2])
     head = _median_us(one_head_step, batches, per_batch)
     fresh = _median_us(lambda: joint_setpoint(state, params, s_mid, state.t), batches, per_batch)

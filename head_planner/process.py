@@ -61,7 +61,7 @@ from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import ClockTick, HeadStatus, ModuleFeedback
 from transport.rejections import RejectionCounter
-from transport.runtime import EXIT_WITHIN, StopFlag, exit_within, log_event, setup_logging
+from transport.runtime import StopFlag, exit_within, log_event, setup_logging
 from transport.messages import INCARNATION, encode, replace as replace_message
 from transport.staleness import Baselines, Staleness
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
@@ -635,7 +635,7 @@ def main(argv: list[str] | None = None) -> int:
                 log_event(log, "stopped", sender=args.id, epoch=h.epoch, active=h.active,
                           rejected=h.counter.by_reason(), overflow=h.inbox.overflow,
                           missed_ticks=getattr(h, "missed_ticks", 0))
-                exit_within(EXIT_WITHIN, log, 0 if crashed is None else 1)
+                exit_within(log, 0 if crashed is None else 1)
     except ConfigError as err:
         print(f"snake head: error: {err}", file=sys.stderr)
         return 2

@@ -61,7 +61,7 @@ from transport.inbox import Delivery, Inbox
 from transport.liveliness import declare_alive
 from transport.messages import TORQUE_LIMIT, TWO_PI, CpgFeedback, ModuleFeedback, NeighborPhase, ShapeState
 from transport.rejections import RejectionCounter
-from transport.runtime import EXIT_WITHIN, RateMeter, StopFlag, exit_within, log_event, setup_logging
+from transport.runtime import RateMeter, StopFlag, exit_within, log_event, setup_logging
 from transport.messages import INCARNATION, encode, replace as replace_message
 from transport.staleness import GATE_QUIET, Baselines
 from transport.session import ConfigError, Decoder, add_config_arguments, close_session, config_from_args, \
@@ -614,7 +614,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"snake module: error: {err}", file=sys.stderr)
         return 2
-    p, code = None, 0
+    p, code = None, 1  # 0 once the loop has ended, 2 for a reopen that could not open
     try:
         p = ModuleProcess(session, spec, args.robot, args, log, conf)
         log.info("up: robot %s, %s, %s at %.0f Hz, %s joint, safe stop %s", args.robot, args.controller,
@@ -628,11 +628,12 @@ def main(argv: list[str] | None = None) -> int:
             log_event(log, "stopped", index=spec.index, rejected=p.counter.by_reason(),
                       overflow=p.inbox.overflow, old_epoch=p.rx.old_epoch, missed_ticks=_missed(p),
                       loop_rate_hz=p.rate.rate(), reopens=p.reopens)
+        code = 0
     except ConfigError as err:  # a reopen that could not open
         print(f"snake module: error: {err}", file=sys.stderr)
         code = 2
     finally:
-        exit_within(EXIT_WITHIN, log, code)
+        exit_within(log, code)
         last = p.session if p is not None else session
         if last is not None:
             close_session(last)

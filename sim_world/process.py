@@ -40,7 +40,7 @@ from transport.inbox import Inbox
 from transport.liveliness import LivelinessWatcher, declare_alive
 from transport.messages import INCARNATION, JOINT_LIMIT, ClockTick, EncoderReading, MotorCommand, encode
 from transport.rejections import RejectionCounter
-from transport.runtime import EXIT_WITHIN, FixedRate, StopFlag, exit_within, log_event, setup_logging
+from transport.runtime import FixedRate, StopFlag, exit_within, log_event, setup_logging
 from transport.session import ConfigError, Decoder, add_config_arguments, config_from_args, \
     declare_control_publisher, open_session
 
@@ -389,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
              result.distance_m, "escaped" if result.escaped else "not escaped", result.sim_time_s,
              result.wall_time_s, " (stopped)" if stop else "")
     code = 130 if stop and stop.signal else 0
-    exit_within(EXIT_WITHIN, log, code)  # the result is out: an exit that hangs must not hold the launcher
+    exit_within(log, code)  # the result is out: an exit that hangs must not hold the launcher
     return code
 
 

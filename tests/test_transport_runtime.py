@@ -12,9 +12,9 @@ import logging, sys, threading
 from transport.runtime import exit_within, own_process_exit
 logging.basicConfig(level=logging.INFO, stream=sys.stderr)
 threading.Thread(target=threading.Event().wait).start()  # a non-daemon thread that never ends, as a stuck close
-exit_within(0.1, logging.getLogger("p"), 7)  # not the command's process: no effect
+exit_within(logging.getLogger("p"), 7, limit=0.1)  # not the command's process: no effect
 own_process_exit()
-exit_within(0.3, logging.getLogger("p"), int(sys.argv[1]))
+exit_within(logging.getLogger("p"), int(sys.argv[1]), limit=0.3)
 print("out", flush=True)
 """
 
@@ -30,7 +30,7 @@ GIL_HELD = """
 import logging, re, sys
 from transport.runtime import exit_within, own_process_exit
 own_process_exit()
-exit_within(0.3, logging.getLogger("p"), 0)
+exit_within(logging.getLogger("p"), 0, limit=0.3)
 re.match(r"(a+)+$", "a" * 64 + "b")  # holds the GIL for ever, as a stuck call that never releases it
 """
 

@@ -27,7 +27,7 @@ def own_process_exit() -> None:
     _exit_owner["process"] = True
 
 
-def exit_within(limit: float, log: logging.Logger, code: int = 0) -> None:
+def exit_within(log: logging.Logger, code: int, limit: float = EXIT_WITHIN) -> None:
     """From now on, end the process with ``code`` after ``limit`` s even if closing its session
     or the interpreter's exit hangs: a peer that stops reading can hold Zenoh's close for its
     whole timeout, and Zenoh's callback threads are not daemons. Call it once the loop's outcome

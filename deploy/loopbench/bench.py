@@ -660,10 +660,6 @@ def _le(v, lim):
     return v is not None and v <= lim
 
 
-def _lt(v, lim):
-    return v is not None and v < lim
-
-
 # -- entry points -----------------------------------------------------------------------
 def _common(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--seconds", type=float, default=10.0, help="measured window per run, s (default 10)")
@@ -717,14 +713,10 @@ def controller_bench_us(controller: str, modules: int, period: float) -> tuple[f
     """The head step of this controller in this process now (µs): `snake bench controller`'s
     figure (back to back, the median of batches), the reference of the step measured inside
     the run just ended, and the CPU time of a step taken once per ``period`` (1 s of them)."""
-    from head_planner import bench as controller_bench
-    from head_planner.controller import controller_params
-    from head_planner.core.params import CPGParams
+    from head_planner.bench import cold_head_step_us, warm_head_step_us
 
-    run = controller_bench.bench_cpg if isinstance(controller_params(controller), CPGParams) \
-        else controller_bench.bench_shape
-    warm = run(controller, modules, batches=11, per_batch=100)["head_step_us"]
-    return warm, controller_bench.cold_head_step_us(controller, modules, period, steps=int(round(1.0 / period)))
+    return (warm_head_step_us(controller, modules, batches=11, per_batch=100),
+            cold_head_step_us(controller, modules, period, steps=int(round(1.0 / period))))
 
 
 def _say(text: str) -> None:
