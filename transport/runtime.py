@@ -36,6 +36,11 @@ def exit_within(log: logging.Logger, code: int, limit: float = EXIT_WITHIN) -> N
     if not _exit_owner["process"]:
         return
 
+    # First, since starting a thread waits for it to run: if a thread holds the GIL while it waits,
+    # no Python runs, and faulthandler's own thread writes every thread's stack to stderr and
+    # exits with status 1.
+    faulthandler.dump_traceback_later(limit + 1.0, exit=True)
+
     def expire() -> None:
         time.sleep(limit)
         log.warning("exit: still closing %.1f s after the loop stopped; leaving without waiting", limit)
@@ -43,9 +48,6 @@ def exit_within(log: logging.Logger, code: int, limit: float = EXIT_WITHIN) -> N
         os._exit(code)
 
     threading.Thread(target=expire, name="exit-within", daemon=True).start()
-    # if a call holds the GIL while it waits (nothing above can run then), faulthandler's own
-    # thread writes every thread's stack to stderr and exits with status 1
-    faulthandler.dump_traceback_later(limit + 1.0, exit=True)
 
 
 class StopFlag:
