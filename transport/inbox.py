@@ -10,7 +10,9 @@ in ``get(timeout)`` with the GIL released, so the callback never waits for a
 busy loop (the 5.8 ms case of PROTOCOL.md came from a spinning reader). The
 queue is bounded by a count: past ``capacity`` waiting samples, new ones are
 dropped and counted (a flood costs a copy each, never memory). Decoding stays
-on the caller's thread (``Decoder.decode``).
+on the caller's thread (``Decoder.decode``). A stop signal puts a wake-up
+(None) into the queue (transport.runtime.wake_on_stop), which a wait takes as
+its timeout.
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ import msgspec
 import zenoh
 
 from transport.messages import DEFAULT_MAX_BYTES
+from transport.runtime import wake_on_stop
 from transport.session import RawSample
 
 
@@ -41,6 +44,7 @@ class Inbox:
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._subs: list = []  # (tag, subscriber)
         self._held: Delivery | None = None  # taken by wait(), handed out first by get() and drain()
+        wake_on_stop(self._queue)
 
     def subscribe(self, key: str, tag: str, remote_only: bool = False) -> None:
         """Deliver every sample of ``key`` (may be a wildcard) tagged ``tag``.
@@ -75,7 +79,7 @@ class Inbox:
         return self._held is not None
 
     def get(self, timeout: float) -> Delivery | None:
-        """The next sample, waiting at most ``timeout`` s (None if none came)."""
+        """The next sample, waiting at most ``timeout`` s (None if none came, or a stop signal's wake-up)."""
         if self._held is not None:
             d, self._held = self._held, None
             return d
@@ -92,9 +96,11 @@ class Inbox:
         self._held = None
         while True:
             try:
-                out.append(self._queue.get_nowait())
+                d = self._queue.get_nowait()
             except queue.Empty:
                 return out
+            if d is not None:  # not a stop signal's wake-up
+                out.append(d)
 
     def close(self) -> None:
         for _, sub in self._subs:

@@ -9,22 +9,30 @@ from __future__ import annotations
 import faulthandler
 import logging
 import os
+import queue
 import signal
 import sys
 import threading
 import time
+import weakref
 from dataclasses import dataclass
 
 #: s a process may take to close its session and exit once its loop has stopped (below the
 #: launcher's 5 s between SIGTERM and SIGKILL)
 EXIT_WITHIN = 3.0
 _exit_owner = {"process": False}  # set by the `snake` entry point, which owns its process
+#: On this signal a `snake` process writes every Python thread's stack to stderr and goes on: the
+#: launcher sends it to a node that has not stopped within its grace, before the SIGKILL.
+STACKS_SIGNAL = signal.SIGUSR2
 
 
 def own_process_exit() -> None:
-    """This process is the `snake` command's: exit_within may end it. (A test that calls a main()
-    in its own process must not be ended by it, nor a wrapper that writes records at exit.)"""
+    """This process is the `snake` command's: exit_within may end it (a test that calls a main()
+    in its own process must not be ended by it, nor a wrapper that writes records at exit). A
+    fatal signal or STACKS_SIGNAL writes the stacks to stderr (faulthandler: C, needs no GIL)."""
     _exit_owner["process"] = True
+    faulthandler.enable()
+    faulthandler.register(STACKS_SIGNAL, all_threads=True)
 
 
 def exit_within(log: logging.Logger, code: int, limit: float = EXIT_WITHIN) -> None:
@@ -50,8 +58,20 @@ def exit_within(log: logging.Logger, code: int, limit: float = EXIT_WITHIN) -> N
     threading.Thread(target=expire, name="exit-within", daemon=True).start()
 
 
+#: The queues a stop signal puts None into (held weakly).
+_woken_on_stop: "weakref.WeakSet" = weakref.WeakSet()
+
+
+def wake_on_stop(waiting: queue.SimpleQueue) -> None:
+    """A stop signal puts None into ``waiting``, so its reader takes the stop as a timeout (or an end).
+    CPython before 3.13 turns a ``SimpleQueue.get(timeout)`` that a signal interrupts into a wait
+    without end when handling the signal outlasts the timeout: the time left is negative, which
+    means "forever" (tests/test_transport_runtime.py shows it). The put ends that wait."""
+    _woken_on_stop.add(waiting)
+
+
 class StopFlag:
-    """Set by SIGINT/SIGTERM (after :meth:`install`) or by :meth:`set`."""
+    """Set by SIGINT/SIGTERM (after :meth:`install`; they also wake the wake_on_stop queues) or by :meth:`set`."""
 
     def __init__(self):
         self.is_set = False
@@ -64,6 +84,8 @@ class StopFlag:
 
     def _on_signal(self, signum, _frame) -> None:
         self.is_set, self.signal = True, signum
+        for waiting in list(_woken_on_stop):
+            waiting.put(None)
 
     def set(self) -> None:
         self.is_set = True

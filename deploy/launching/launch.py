@@ -33,8 +33,10 @@ from pathlib import Path
 
 from deploy.launching.graph import Graph, Node, RunOptions, build_graph, to_json
 from transport.args import DEFAULT_CONTROLLER, TIME_MODES, json_object, positive
+from transport.runtime import STACKS_SIGNAL, wake_on_stop
 
 STOP_GRACE = 5.0  # s between SIGTERM and SIGKILL
+STACKS_WAIT = 0.5  # s a late node has to write its stacks (STACKS_SIGNAL) before the SIGKILL
 STOPPED_OK = (0, 130, 143)  # exit statuses of a node stopped by SIGTERM (or a signal: < 0)
 STATUS_PERIOD = 0.5  # s
 #: Above this many modules the processes are Zenoh clients of the launcher's router session
@@ -101,6 +103,7 @@ class Supervisor:
         if node.role == "world":
             self.events.append((time.monotonic(), node.name, raise_world_priority(proc.pid)))
             run.lines = queue.SimpleQueue()
+            wake_on_stop(run.lines)  # None: the reader's end, or a stop signal's wake-up
             threading.Thread(target=_reader, args=(proc.stdout, run.lines), daemon=True).start()
         self.running[node.name] = run
         self.events.append((time.monotonic(), node.name, f"started pid {proc.pid}"))
@@ -136,7 +139,8 @@ class Supervisor:
 def stop_groups(procs: list[subprocess.Popen], grace: float, resume: bool = False) -> set[int]:
     """SIGTERM every process group (after SIGCONT if `resume`: a frozen one cannot stop), wait
     up to `grace`, then SIGKILL every group (a node's own children must not outlive it) and reap.
-    Returns the pids that were still running when the grace ran out."""
+    A node still running when the grace ran out first gets STACKS_SIGNAL, so its log shows
+    where it waits. Returns the pids that were still running then."""
     for proc in procs:
         if resume:
             signal_group(proc, signal.SIGCONT)
@@ -148,6 +152,11 @@ def stop_groups(procs: list[subprocess.Popen], grace: float, resume: bool = Fals
         except subprocess.TimeoutExpired:
             pass
     late = {proc.pid for proc in procs if proc.poll() is None}
+    for proc in procs:
+        if proc.pid in late:
+            signal_group(proc, STACKS_SIGNAL)
+    if late:
+        time.sleep(STACKS_WAIT)
     for proc in procs:
         signal_group(proc, signal.SIGKILL)
         try:
