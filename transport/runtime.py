@@ -31,6 +31,10 @@ def own_process_exit() -> None:
     in its own process must not be ended by it, nor a wrapper that writes records at exit). A
     fatal signal or STACKS_SIGNAL writes the stacks to stderr (faulthandler: C, needs no GIL)."""
     _exit_owner["process"] = True
+    try:
+        sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # stderr is no file (captured): nowhere to write
+        return
     faulthandler.enable()
     faulthandler.register(STACKS_SIGNAL, all_threads=True)
 
