@@ -30,7 +30,7 @@ from typing import Any
 
 from deploy import certs as certs_mod
 from deploy import tcp_tuning
-from deploy.launching.graph import RunOptions, build_graph
+from deploy.launching.graph import NODE_ENV, RunOptions, build_graph
 from deploy.inventory import HostSpec, Inventory
 from head_planner.body import joint_arc_lengths
 from transport import keys
@@ -40,7 +40,6 @@ ROUTER_UNIT = "snake-router.service"
 HEAD_UNIT = "snake-head.service"
 STANDBY_UNIT = "snake-standby.service"
 MODULE_UNIT = "snake-module@.service"
-ZENOH_RUNTIME = "(app:(worker_threads:1),rx:(worker_threads:1))"
 #: resource limits per process (measured: ~29 MB resident for a module; the head a little more)
 MEMORY_MAX = {"router": "256M", "head": "256M", "module": "160M"}
 TASKS_MAX = 64
@@ -242,7 +241,7 @@ def unit(inv: Inventory, host: HostSpec, description: str, argv: list[str], kind
         f"User={user}",
         f"Group={user}",
         f"WorkingDirectory={layout.current}",
-        f'Environment="ZENOH_RUNTIME={ZENOH_RUNTIME}"',
+        *(f'Environment="{name}={value}"' for name, value in NODE_ENV.items()),
         "Environment=PYTHONUNBUFFERED=1",
         "Environment=PYTHONDONTWRITEBYTECODE=1",
         f"ExecStart={exec_line(argv)}",

@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from deploy.faultlab.netlab import Netlab, NetlabError, available
-from deploy.launching.graph import ZENOH_RUNTIME
+from deploy.launching.graph import NODE_ENV
 from deploy.launching.launch import raise_world_priority, signal_group, stop_groups
 from deploy.tcp_tuning import SYSCTLS
 from transport.args import run_argv
@@ -200,7 +200,7 @@ class LabRun:
 
     def spawn(self, name: str, argv: list[str], capture: bool = False) -> Proc:
         """argv on host ``name``, in its own process group; stderr to <name>.log (appended), stdout to <name>.out."""
-        env = dict(os.environ, PYTHONUNBUFFERED="1", ZENOH_RUNTIME=ZENOH_RUNTIME)
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **NODE_ENV)
         log = self.log_dir / f"{name}.log"
         out = self.log_dir / f"{name}.out" if capture else None
         with open(log, "a") as err, (open(out, "a") if out else open(os.devnull, "w")) as stdout:

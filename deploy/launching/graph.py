@@ -16,6 +16,11 @@ from transport.args import DEFAULT_INPUT_TIMEOUT, DEFAULT_RESEND, run_argv
 RESTART_POLICIES = ("never", "on-failure")
 #: measured on the 2-core machine: one worker thread per Zenoh runtime serves 20 processes best
 ZENOH_RUNTIME = "(app:(worker_threads:1),rx:(worker_threads:1))"
+#: The environment of every node (and of the robot's systemd units, deploy/render.py): Zenoh's
+#: runtimes at one worker thread each, and glibc's malloc at two arenas instead of one per
+#: thread: at 18 modules x 100 Hz a module's RSS was 39.3-39.6 MB against 40.1-41.1 MB, at the same
+#: CPU (one arena: 39.3-39.4 MB, slower fan-in; docs/design.md).
+NODE_ENV = {"ZENOH_RUNTIME": ZENOH_RUNTIME, "MALLOC_ARENA_MAX": "2"}
 
 
 @dataclass(frozen=True)
@@ -30,7 +35,7 @@ class Node:
     input_timeout_s: float
     restart: str = "never"  # never | on-failure
     max_restarts: int = 0
-    env: dict = field(default_factory=lambda: {"ZENOH_RUNTIME": ZENOH_RUNTIME})
+    env: dict = field(default_factory=lambda: dict(NODE_ENV))
 
     def __post_init__(self):
         if self.restart not in RESTART_POLICIES:

@@ -216,9 +216,9 @@ class RunSpec:
 
 
 def _nodes(spec: RunSpec, probes: dict[str, Path]):
-    from deploy.launching.graph import Node, RunOptions, ZENOH_RUNTIME, build_graph
+    from deploy.launching.graph import NODE_ENV, Node, RunOptions, build_graph
 
-    env = {"ZENOH_RUNTIME": ZENOH_RUNTIME}
+    env = dict(NODE_ENV)
     if spec.kind == "plain":
         common: tuple[str, ...] = ("--rate", repr(spec.rate), "--modules", str(spec.modules), "--robot", spec.robot)
         if spec.zenoh_config:
