@@ -183,10 +183,14 @@ def test_nan_free_table_for_one_trial():
 def test_a_board_variant_is_set_field_by_field_and_bad_settings_are_refused():
     from sim_world.bench.fig6 import board_config, parse_settings
 
-    pegs, world = parse_settings(["pegs.spacing=0.2", "world.mu_peg=0.1", "pegs.kind=hex"])
-    assert pegs == {"spacing": 0.2, "kind": "hex"} and world == {"mu_peg": 0.1}
-    config = board_config("serpenoid", 1, 5.0, "paper", pegs, None, world)
+    settings = parse_settings(["pegs.spacing=0.2", "world.mu_peg=0.1", "pegs.kind=hex", "robot.k_spring=10",
+                               "robot.encoder_noise=0"])
+    assert settings == {"pegs": {"spacing": 0.2, "kind": "hex"}, "world": {"mu_peg": 0.1},
+                        "robot": {"k_spring": 10.0, "encoder_noise": 0.0}}
+    config = board_config("serpenoid", 1, 5.0, "paper", **settings)
     assert config.pegs.spacing == 0.2 and config.world.mu_peg == 0.1 and config.pegs.kind == "hex"
-    for bad in ("pegs.spacingg=0.2", "world.mu_peg=abc", "gravity=1", "pegs.spacing", "world.mu_peg=nan"):
+    assert config.robot.k_spring == 10.0 and config.robot.peak_torque == 7.0
+    for bad in ("pegs.spacingg=0.2", "world.mu_peg=abc", "gravity=1", "pegs.spacing", "world.mu_peg=nan",
+                "robot.peak_torque=0", "robot.k_spring=-1", "robot.n_modules=1.5", "robot.spring_damping=-0.1"):
         with pytest.raises(ValueError, match="--set"):
             parse_settings([bad])

@@ -45,7 +45,8 @@ def board_names() -> tuple[str, ...]:
 # --------------------------------------------------------------------------- workers
 
 class Job(NamedTuple):
-    """One trial: controller, seed and time limit on a board; `pegs` replaces PegParams fields."""
+    """One trial: controller, seed and time limit on a board; `pegs`, `world` and `robot` replace
+    fields of its PegParams, WorldParams and RobotParams."""
 
     controller: str
     seed: int
@@ -54,43 +55,54 @@ class Job(NamedTuple):
     pegs: dict | None = None
     overrides: dict | None = None
     world: dict | None = None
+    robot: dict | None = None
 
 
 def board_config(controller: str, seed: int, duration: float, board: str = DEFAULT_BOARD,
                  pegs: dict | None = None, overrides: dict | None = None, world: dict | None = None,
-                 **fields: Any) -> TrialConfig:
-    """The TrialConfig of a trial on a named board; `pegs` and `world` replace fields of its
-    PegParams and WorldParams (a board variant, as the calibration sweeps them)."""
+                 robot: dict | None = None, **fields: Any) -> TrialConfig:
+    """The TrialConfig of a trial on a named board; `pegs`, `world` and `robot` replace fields of
+    its PegParams, WorldParams and RobotParams (a variant, as the calibration sweeps them)."""
+    from sim_world.params import RobotParams
+
     chosen = named_board(board)
     peg_params = dataclasses.replace(chosen.pegs, **pegs) if pegs else chosen.pegs
     world_params = dataclasses.replace(chosen.world, **world) if world else chosen.world
+    robot_params = dataclasses.replace(RobotParams(), **robot) if robot else RobotParams()
     return TrialConfig(controller=controller, seed=seed, duration=duration, pegs=peg_params, world=world_params,
-                       overrides=overrides, **fields)
+                       robot=robot_params, overrides=overrides, **fields)
 
 
-def parse_settings(items: list[str] | None) -> tuple[dict, dict]:
-    """`--set pegs.FIELD=VALUE` / `--set world.FIELD=VALUE` -> (pegs, world) field dicts (ValueError if bad)."""
-    from sim_world.params import WorldParams
+#: RobotParams fields that may be 0 (an exact encoder, no noise, no rubber loss); the others must be > 0
+_MAY_BE_ZERO = frozenset({"encoder_resolution", "encoder_noise", "spring_damping"})
+
+
+def parse_settings(items: list[str] | None) -> dict[str, dict]:
+    """`--set pegs.FIELD=VALUE`, `world.FIELD=VALUE` or `robot.FIELD=VALUE` -> {"pegs": .., "world": ..,
+    "robot": ..} field dicts (ValueError with a one-line reason if bad)."""
+    from sim_world.params import RobotParams, WorldParams
     from sim_world.pegs import PegParams
 
-    known = {"pegs": {f.name: f for f in dataclasses.fields(PegParams)},
-             "world": {f.name: f for f in dataclasses.fields(WorldParams)}}
-    out: dict[str, dict] = {"pegs": {}, "world": {}}
+    defaults = {"pegs": PegParams(), "world": WorldParams(), "robot": RobotParams()}
+    known = {target: {f.name for f in dataclasses.fields(d)} for target, d in defaults.items()}
+    out: dict[str, dict] = {target: {} for target in defaults}
     for item in items or []:
         target, _, rest = item.partition(".")
         name, eq, text = rest.partition("=")
         if target not in known or not eq or name not in known[target]:
-            raise ValueError(f"--set {item!r}: expected pegs.FIELD=VALUE or world.FIELD=VALUE with FIELD one of "
-                             f"{', '.join(sorted(known.get(target, known['pegs'])))}")
-        default = getattr(PegParams() if target == "pegs" else WorldParams(), name)
+            raise ValueError(f"--set {item!r}: expected pegs.FIELD=VALUE, world.FIELD=VALUE or robot.FIELD=VALUE "
+                             f"with FIELD one of {', '.join(sorted(known.get(target, known['pegs'])))}")
+        default = getattr(defaults[target], name)
         try:
             value: Any = text if isinstance(default, str) else type(default)(text)
         except ValueError:
             raise ValueError(f"--set {item!r}: {text!r} is not a {type(default).__name__}") from None
         if isinstance(value, float) and not math.isfinite(value):
             raise ValueError(f"--set {item!r}: the value must be finite")
+        if target == "robot" and not (value >= 0 if name in _MAY_BE_ZERO else value > 0):
+            raise ValueError(f"--set {item!r}: robot.{name} must be {'>= 0' if name in _MAY_BE_ZERO else '> 0'}")
         out[target][name] = value
-    return out["pegs"], out["world"]
+    return out
 
 
 def _run_one(job: Job) -> dict:
@@ -492,14 +504,15 @@ def fig6_main(argv: list[str] | None = None) -> int:
                     "cycles per metre with 95 % bootstrap intervals, loads, excursions and the targets.")
     parser.add_argument("--trials", type=int, default=30, help="seeds per controller (default 30)")
     parser.add_argument("--set", action="append", metavar="pegs.FIELD=VALUE",
-                        help="a board variant: replace a PegParams or WorldParams field (repeatable), "
-                             "e.g. --set world.mu_peg=0.1 --set pegs.spacing=0.2")
+                        help="a board or robot variant: replace a PegParams, WorldParams or RobotParams field "
+                             "(repeatable), e.g. --set world.mu_peg=0.1 --set pegs.spacing=0.2 "
+                             "--set robot.k_spring=10")
     _common_arguments(parser, "out/fig6")
     args = parser.parse_args(argv)
     controllers = _check(parser, args)
     try:
-        peg_set, world_set = parse_settings(args.set)
-        board_config(controllers[0], args.seeds, args.duration, args.board, peg_set or None, None, world_set or None)
+        settings = {target: fields or None for target, fields in parse_settings(args.set).items()}
+        board_config(controllers[0], args.seeds, args.duration, args.board, overrides=None, **settings)
     except ValueError as err:
         parser.error(str(err))
     label = " ".join([args.board, *(f"+ {item}" for item in args.set or [])])
@@ -513,7 +526,7 @@ def fig6_main(argv: list[str] | None = None) -> int:
     floor = slip_free_cycles_per_meter(DEFAULT_MODULES * MODULE_LENGTH_M, WaveParams().omega_s)
     seeds = list(range(args.seeds, args.seeds + args.trials))
     started = time.monotonic()
-    results = run_jobs([Job(c, s, args.duration, args.board, peg_set or None, None, world_set or None)
+    results = run_jobs([Job(c, s, args.duration, args.board, overrides=None, **settings)
                         for c in controllers for s in seeds], args.jobs)
     wall = time.monotonic() - started
     rows = summarize(results, controllers, floor)
@@ -531,8 +544,8 @@ def fig6_main(argv: list[str] | None = None) -> int:
     plot_fig6_bars(rows, floor, args.out / "fig6.png", label)
     plot_trajectories(results, controllers, args.out / "trajectories.png")
     best = best_compliant(rows)
-    plot_best_controller(board_config(best, seeds[0], args.duration, args.board, peg_set or None, None,
-                                      world_set or None, record_controller=True), args.out)
+    plot_best_controller(board_config(best, seeds[0], args.duration, args.board, overrides=None,
+                                      record_controller=True, **settings), args.out)
     print(f"{command}\n\n{table}")
     print(f"wall time {wall:.0f} s; outputs in {args.out}/ (table.md, table.json, fig6.png, "
           f"trajectories.png, best_*.png; best compliant controller: {best})")
