@@ -28,6 +28,7 @@ import time
 
 import pytest
 
+from deploy.launching.graph import NODE_ENV
 from systemrun import ROOT, finish, launch, snake, start
 
 N_MODULES, DURATION, SEED = 6, 1.0, 1
@@ -229,7 +230,7 @@ def test_replay_into_the_head_alone_reproduces_its_broadcasts(run, tmp_path):
     meta = read_metadata(tmp / "run.mcap")["run"]
     assert meta["mode"] == "lockstep" and meta["modules"] == N_MODULES
     robot, hub = "rechead", free_tcp_endpoint()
-    env = dict(os.environ, PYTHONUNBUFFERED="1", ZENOH_RUNTIME="(app:(worker_threads:1),rx:(worker_threads:1))")
+    env = dict(os.environ, PYTHONUNBUFFERED="1", **NODE_ENV)
     procs = []
 
     def spawn(*argv):

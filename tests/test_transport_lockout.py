@@ -18,6 +18,7 @@ import time
 
 import pytest
 
+from deploy.launching.graph import NODE_ENV
 from modules.hardware import ENCODERS, SimulatedHardware, encoder_decoder
 from transport import keys, rejections, session as ts
 from transport.inbox import Inbox
@@ -102,8 +103,7 @@ def spawn():
     procs = []
 
     def start(*argv):
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        env.setdefault("ZENOH_RUNTIME", "(app:(worker_threads:1),rx:(worker_threads:1))")
+        env = {**NODE_ENV, **os.environ, "PYTHONUNBUFFERED": "1"}
         proc = subprocess.Popen([sys.executable, "-c", CHILD, *argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT, start_new_session=True)
         procs.append(proc)
