@@ -194,3 +194,16 @@ def test_a_board_variant_is_set_field_by_field_and_bad_settings_are_refused():
                 "robot.peak_torque=0", "robot.k_spring=-1", "robot.n_modules=1.5", "robot.spring_damping=-0.1"):
         with pytest.raises(ValueError, match="--set"):
             parse_settings([bad])
+
+
+def test_overrides_name_a_controller_and_are_checked_as_it_takes_them():
+    from sim_world.bench.fig6 import parse_overrides
+
+    assert parse_overrides(['amp-wave-phase={"steepness": 30}']) == {"amp-wave-phase": {"steepness": 30}}
+    assert parse_overrides(None) == {}
+    for bad in ('amp-wave-phase', 'amp-wave-phase={"steepness": 30', 'nosuch={}', 'amp={"nosuch": 1}',
+                'amp={"steepness": "x"}'):
+        with pytest.raises(ValueError):
+            parse_overrides([bad])
+    with pytest.raises(ValueError, match="twice"):
+        parse_overrides(['amp={}', 'amp={}'])

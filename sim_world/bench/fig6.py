@@ -83,7 +83,8 @@ def parse_settings(items: list[str] | None) -> dict[str, dict]:
     from sim_world.params import RobotParams, WorldParams
     from sim_world.pegs import PegParams
 
-    defaults = {"pegs": PegParams(), "world": WorldParams(), "robot": RobotParams()}
+    defaults: dict[str, PegParams | WorldParams | RobotParams] = {"pegs": PegParams(), "world": WorldParams(),
+                                                                  "robot": RobotParams()}
     known = {target: {f.name for f in dataclasses.fields(d)} for target, d in defaults.items()}
     out: dict[str, dict] = {target: {} for target in defaults}
     for item in items or []:
@@ -460,6 +461,27 @@ def targets_table(found: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def parse_overrides(items: list[str] | None) -> dict[str, dict]:
+    """`--overrides NAME=JSON` -> {controller: overrides}, each checked as the controller takes it
+    (ValueError with a one-line reason)."""
+    from head_planner.controller import controller_params
+
+    out: dict[str, dict] = {}
+    for item in items or []:
+        name, eq, text = item.partition("=")
+        if not eq:
+            raise ValueError(f"--overrides {item!r}: expected CONTROLLER=JSON")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"--overrides {item!r}: not JSON ({err.msg})") from None
+        if name in out:
+            raise ValueError(f"--overrides names {name!r} twice")
+        controller_params(name, value)
+        out[name] = value
+    return out
+
+
 def fig6_command(args: argparse.Namespace, controllers: list[str]) -> str:
     """The command line that regenerates a table, every option spelt out."""
     argv = ["snake", "bench", "fig6", "--trials", str(args.trials), "--seeds", str(args.seeds),
@@ -467,6 +489,8 @@ def fig6_command(args: argparse.Namespace, controllers: list[str]) -> str:
             "--out", str(args.out)]
     for item in args.set or []:
         argv += ["--set", item]
+    for item in args.overrides or []:
+        argv += ["--overrides", item]
     for name in controllers:
         argv += ["--controller", name]
     return shlex.join(argv)
@@ -507,15 +531,22 @@ def fig6_main(argv: list[str] | None = None) -> int:
                         help="a board or robot variant: replace a PegParams, WorldParams or RobotParams field "
                              "(repeatable), e.g. --set world.mu_peg=0.1 --set pegs.spacing=0.2 "
                              "--set robot.k_spring=10")
+    parser.add_argument("--overrides", action="append", metavar="CONTROLLER=JSON",
+                        help="gains other than a controller's preset (repeatable), e.g. a tuning study's best: "
+                             "--overrides 'amp-wave-phase={\"steepness\": 30}'")
     _common_arguments(parser, "out/fig6")
     args = parser.parse_args(argv)
     controllers = _check(parser, args)
     try:
         settings = {target: fields or None for target, fields in parse_settings(args.set).items()}
         board_config(controllers[0], args.seeds, args.duration, args.board, overrides=None, **settings)
+        gains = parse_overrides(args.overrides)
+        if set(gains) - set(controllers):
+            raise ValueError(f"--overrides for {sorted(set(gains) - set(controllers))}, which do not run")
     except ValueError as err:
         parser.error(str(err))
-    label = " ".join([args.board, *(f"+ {item}" for item in args.set or [])])
+    label = " ".join([args.board, *(f"+ {item}" for item in args.set or []),
+                      *(f"+ {name} with its --overrides" for name in gains)])
     if args.trials < 1:
         parser.error("--trials must be >= 1")
     if args.seeds < EVALUATION_SEED:
@@ -526,7 +557,7 @@ def fig6_main(argv: list[str] | None = None) -> int:
     floor = slip_free_cycles_per_meter(DEFAULT_MODULES * MODULE_LENGTH_M, WaveParams().omega_s)
     seeds = list(range(args.seeds, args.seeds + args.trials))
     started = time.monotonic()
-    results = run_jobs([Job(c, s, args.duration, args.board, overrides=None, **settings)
+    results = run_jobs([Job(c, s, args.duration, args.board, overrides=gains.get(c), **settings)
                         for c in controllers for s in seeds], args.jobs)
     wall = time.monotonic() - started
     rows = summarize(results, controllers, floor)
@@ -544,7 +575,7 @@ def fig6_main(argv: list[str] | None = None) -> int:
     plot_fig6_bars(rows, floor, args.out / "fig6.png", label)
     plot_trajectories(results, controllers, args.out / "trajectories.png")
     best = best_compliant(rows)
-    plot_best_controller(board_config(best, seeds[0], args.duration, args.board, overrides=None,
+    plot_best_controller(board_config(best, seeds[0], args.duration, args.board, overrides=gains.get(best),
                                       record_controller=True, **settings), args.out)
     print(f"{command}\n\n{table}")
     print(f"wall time {wall:.0f} s; outputs in {args.out}/ (table.md, table.json, fig6.png, "
