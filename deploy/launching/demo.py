@@ -15,7 +15,7 @@ from pathlib import Path
 from deploy.launching.graph import RunOptions
 from deploy.launching.launch import launch
 
-DEMO_SEED = 1  # a tuning seed on which amp-wave-phase escapes the paper board in 18 s of sim
+DEMO_SEED = 1  # a tuning seed on which amp-wave-phase escapes the paper board in 21 s of sim
 DEMO_LIMIT = 30.0  # s of simulated time
 
 

@@ -40,10 +40,10 @@ class ShapeParams:
     wave: WaveParams = field(default_factory=WaveParams)
     basis: str = "halfwave"
     compliant: frozenset = frozenset({"amplitude", "omega_s", "phase"})
-    # The shape-based presets' gains; their `snake bench tune` studies found none better on the paper
-    # board (docs/results.md, "Tuning"). The amplitude's: K = 3 with the loop through the SEA spring at
-    # ωn = 6 rad/s, ζ = 1 (a
-    # light set such as M 0.0075, B 0.16, K 0.97 closes a 10 Hz loop with ζ 0.17 and shakes the body).
+    # The gains of amp and amp-wave, whose `snake bench tune` studies found none better on the paper
+    # board (docs/results.md, "Tuning"); amp-wave-phase has its own (core/presets.py). The amplitude's:
+    # K = 3 with the loop through the SEA spring at ωn = 6 rad/s, ζ = 1 (a light set such as
+    # M 0.0075, B 0.16, K 0.97 closes a 10 Hz loop with ζ 0.17 and shakes the body).
     amplitude_gains: Admittance = Admittance(mass=0.917, damping=11.0, stiffness=3.0)
     omega_s_gains: Admittance = Admittance(mass=0.206, damping=0.934, stiffness=0.589)
     # The phase's free admittance at ωn = √(K/M) = 2.5 rad/s, ζ = B/(2√(KM)) = 1: a held 6 N·m push

@@ -16,13 +16,23 @@ from head_planner.core.admittance import Admittance
 from head_planner.core.params import CPGParams, ShapeParams, WaveParams
 
 _SPATIAL = frozenset({"amplitude", "omega_s"})
+#: amp-wave-phase's gains: the best of its `snake bench tune` study on the paper board (30 trials of
+#: 40 tuning seeds, docs/results.md, "Tuning"): stiff spatial parameters (K 24 and 1.8), a soft phase
+#: (K 1.2 at ωn 3.1 rad/s, ζ 0.6) that winds up far behind a jam and returns within 2 s of a release.
+#: central and decentral use them too: they differ from it only in the basis. gaussian-amp, amplitude
+#: only, has amp's gains (the ShapeParams defaults).
+_PHASE_GAINS = {"amplitude_gains": Admittance(mass=6.351, damping=36.62, stiffness=24.13),
+                "omega_s_gains": Admittance(mass=0.3602, damping=1.526, stiffness=1.760),
+                "phase_gains": Admittance(mass=0.1268, damping=0.4708, stiffness=1.194)}
 _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "serpenoid": (ShapeParams, {"basis": "global", "compliant": frozenset()}),
     "amp": (ShapeParams, {"basis": "halfwave", "compliant": frozenset({"amplitude"}), "steepness": 23.5}),
     "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL, "steepness": 40.9}),
-    "amp-wave-phase": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL | {"phase"}}),
-    "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}}),
-    "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0}),
+    "amp-wave-phase": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL | {"phase"}, "steepness": 28.49,
+                                     **_PHASE_GAINS}),
+    "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}, **_PHASE_GAINS}),
+    "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0,
+                                **_PHASE_GAINS}),
     "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"})}),
     # The CPGs' gains are the best of their `snake bench tune` studies on the paper board
     # (docs/results.md, "Tuning"); the shape-based studies kept the shipped gains.
