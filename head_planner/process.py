@@ -444,6 +444,9 @@ class LockstepHead:
         self.h, self.k = h, k
         self.missed: set[int] = set()
         self.got: dict[int, ModuleFeedback] = {}
+        #: per module, its newest feedback of a tick past k: modules that went on without this head
+        #: (a foreign head's ticks, a stall) and that the head rejoins when tick k's wait runs out
+        self.ahead: dict[int, ModuleFeedback] = {}
         self.started = self.last_sent = now
         self.budget = 0.0
         self.wake = -math.inf  # read at once after a broadcast
@@ -457,12 +460,24 @@ class LockstepHead:
         for fb in h.collect(0.0):
             if fb.tick == self.k:
                 self.got[fb.index] = fb
+            elif fb.tick > self.k and (fb.index not in self.ahead or fb.tick >= self.ahead[fb.index].tick):
+                self.ahead[fb.index] = fb
         self.now = now = time.monotonic()
         expected = [m for m in spec.active if m not in h.gone()]
         waiting = [m for m in expected if m not in self.got]
         self.budget = max((0.005 if m in self.missed else args.input_timeout) for m in waiting) if waiting else 0.0
         if waiting and now - self.started < self.budget:
             return None
+        reached = sorted((fb.tick for i, fb in self.ahead.items() if i in expected), reverse=True)
+        if waiting and len(reached) > len(expected) // 2:
+            # most of the robot is past tick k (the world steps on without a late head): rejoin it at
+            # the newest tick most modules reached, or this head and they wait out every tick for ever;
+            # one module's feedback (a forged tick) cannot move the head
+            k = reached[len(expected) // 2]
+            log_event(h.log, "rejoin_tick", now, tick=k, behind=k - self.k)
+            self.k, self.got = k, {i: fb for i, fb in self.ahead.items() if fb.tick == k}
+            self.ahead = {i: fb for i, fb in self.ahead.items() if fb.tick > k}
+            waiting = [m for m in expected if m not in self.got]
         self.missed = set(waiting)
         if waiting:
             h.log.debug("tick %d without feedback of %s", self.k, waiting)
@@ -483,7 +498,8 @@ class LockstepHead:
         self.k += 1
         now = time.monotonic()
         h.broadcast(self.k, now)
-        self.got = {i: fb for i, fb in self.got.items() if fb.tick == self.k}
+        self.got = {i: fb for i, fb in self.ahead.items() if fb.tick == self.k}
+        self.ahead = {i: fb for i, fb in self.ahead.items() if fb.tick > self.k}
         self.started = self.last_sent = now
         h.status(now, max(1.0, h.args.input_timeout))
         self.wake = -math.inf

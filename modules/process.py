@@ -350,6 +350,9 @@ class LockstepModule:
         self.missed = {"shape": False, "neighbor": False}
         self.initial: dict | None = None
         self.give_up = math.inf  # when the tick waiting for inputs goes on without them
+        #: arrival of the first frame not yet acted on: a module behind its world keeps this wait
+        #: when a newer frame comes, so it cannot be starved by frames that come faster than its budget
+        self.waiting_since: float | None = None
 
     def wake_at(self) -> float:
         # before tick 0 there is nothing to re-send: wake for inputs only, not in a busy loop
@@ -361,7 +364,7 @@ class LockstepModule:
             p.dispatch(d, now)
         reading = p.hw.peek()
         if reading is not None and self.done is not None and reading.sync != self.done_sync:
-            self.done = None  # the world's ticks started over (restart, or a re-sync past an extreme tick)
+            self.done = self.waiting_since = None  # the world's ticks started over (restart, or a re-sync)
         if reading is None or (self.done is not None and reading.tick <= self.done):
             return None
         k = reading.tick
@@ -370,12 +373,14 @@ class LockstepModule:
         entry = p.rx.shapes.get(k) if spec.is_active else None
         previous, following, have_neighbors = _lockstep_neighbors(p, k, self.initial if k == 0 else None)
         have_shape = entry is not None or not spec.is_active
-        waited = now - reading.received
+        if self.waiting_since is None:
+            self.waiting_since = reading.received
+        waited = now - self.waiting_since
         budget_shape = 0.005 if self.missed["shape"] else args.input_timeout
         budget_nb = 0.005 if self.missed["neighbor"] else args.input_timeout
         ready = (have_shape or waited > budget_shape) and (have_neighbors or waited > budget_nb)
-        self.give_up = reading.received + max(0.0 if have_shape else budget_shape,
-                                              0.0 if have_neighbors else budget_nb)
+        self.give_up = self.waiting_since + max(0.0 if have_shape else budget_shape,
+                                                0.0 if have_neighbors else budget_nb)
         if not ready:
             return None
         self.missed["shape"], self.missed["neighbor"] = not have_shape, not have_neighbors
@@ -398,6 +403,7 @@ class LockstepModule:
         self.p.rate.tick(now)
         self.p.publish(reading, inputs, out, reading.tick, now)
         self.done, self.done_sync, self.last_sent, self.give_up = reading.tick, reading.sync, now, math.inf
+        self.waiting_since = None
 
     def idle(self, now: float) -> None:
         if self.done is not None and now - self.last_sent >= self.p.args.resend:

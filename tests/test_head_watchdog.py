@@ -6,7 +6,10 @@
 - lockstep, real processes: a foreign head with a higher epoch takes the modules, the real
   head reports itself degraded and logs which modules follow the other epoch; once the
   foreign head is killed, every module returns to the real head's broadcasts and the run
-  ends whole.
+  ends whole;
+- a lockstep head left behind by its robot (the modules went on under a foreign head, or
+  without a late one) rejoins the tick most of its modules reached, and one module's
+  feedback, a forged tick say, does not move it.
 """
 from __future__ import annotations
 
@@ -18,12 +21,60 @@ from types import SimpleNamespace
 
 import pytest
 
-from head_planner.process import RobotWatch, watch_robot
+from head_planner.process import LockstepHead, RobotWatch, watch_robot
 from modules.policy import (
     FALLBACK_EPOCH, IGNORE_EPOCH, NEW_EPOCH, SAME_EPOCH, Deadlines, epoch_to_follow, outranks,
 )
 from modules.process import Received
 from systemrun import finish, start
+
+
+# -- the lockstep head's tick ---------------------------------------------------------------
+def _head_behind(feedback):
+    """A LockstepHead at tick 10 of a robot with active modules 0, 2, 4, handed `feedback`
+    (index, tick) once; its budget for the tick has run out."""
+    import logging
+
+    queue = [SimpleNamespace(index=i, tick=k, t=0.005 * k, torque=0.1, output_angle=0.2) for i, k in feedback]
+    h = SimpleNamespace(spec=SimpleNamespace(active=[0, 2, 4]), args=SimpleNamespace(input_timeout=0.05),
+                        gone=lambda: set(), collect=lambda timeout: [queue.pop() for _ in list(queue)],
+                        log=logging.getLogger("test"), state=SimpleNamespace(t=0.05))
+    head = LockstepHead(h, 10, time.monotonic() - 1.0)
+    return head, head.read(time.monotonic(), 0.0)
+
+
+def test_a_lockstep_head_behind_its_robot_rejoins_the_tick_most_modules_reached():
+    head, inputs = _head_behind([(0, 400), (2, 400), (4, 399)])
+    assert head.k == 400 and set(head.got) == {0, 2}
+    torques, _angles, t = inputs
+    assert t == pytest.approx(2.0) and list(torques[:2]) == [0.1, 0.1]
+    head, _ = _head_behind([(0, 700), (2, 400)])  # the newest tick two of three reached
+    assert head.k == 400 and set(head.got) == {2} and head.ahead[0].tick == 700
+
+
+def test_one_modules_feedback_from_far_ahead_does_not_move_the_lockstep_head():
+    head, inputs = _head_behind([(2, 2**40)])
+    assert head.k == 10 and head.got == {} and inputs[2] == pytest.approx(0.05)
+
+
+def test_a_lockstep_module_behind_its_world_acts_within_its_budget_however_fast_frames_come():
+    """Frames that come faster than the module's wait for a missing broadcast do not restart it."""
+    from modules.process import LockstepModule
+
+    frames = []
+    spec = SimpleNamespace(is_active=True, is_cpg=False)
+    p = SimpleNamespace(spec=spec, args=SimpleNamespace(input_timeout=0.05, resend=1.0),
+                        inbox=SimpleNamespace(drain=lambda: []), hw=SimpleNamespace(peek=lambda: frames[-1]),
+                        rx=SimpleNamespace(shapes={}, newest_shape=None), dispatch=None)
+    module = LockstepModule(p)  # type: ignore[arg-type]
+    t0 = time.monotonic()
+    for k in range(12):  # a frame every 10 ms, none of whose broadcasts ever comes
+        frames.append(SimpleNamespace(tick=k, sync=0, received=t0 + 0.01 * k, t=0.005 * k, motor=0.0, output=0.0))
+        got = module.read(t0 + 0.01 * k + 0.009, 0.0)
+        if got is not None:
+            break
+    assert got is not None and got[0].tick == 5  # 50 ms after the first frame it waited on
+    assert got[1].shape is None
 
 
 # -- pure ----------------------------------------------------------------------------------
