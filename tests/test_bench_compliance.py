@@ -49,3 +49,10 @@ def test_the_table_pairs_each_scale_with_the_open_loop():
     table = dose_table(summarize(results, list(arms), 1.5), results, arms)
     assert "| serpenoid | 5/10 [24, 76 %] |  | 4.00 [4.00, 4.00] | 4.00 | 1 |" in table
     assert "| amp K×2 | 10/10 [72, 100 %] | 5 / 0 | 2.00 [2.00, 2.00] | 2.00 | 0.50 [0.50, 0.50] |" in table
+
+
+def test_the_scales_apply_to_a_base_set_of_gains():
+    base = {"phase_gains": {"mass": 1.0, "damping": 2.0, "stiffness": 3.0}, "steepness": 30.0}
+    scaled = scaled_gains("amp-wave-phase", 2.0, base)
+    assert scaled["phase_gains"] == {"mass": 2.0, "damping": 4.0, "stiffness": 6.0} and scaled["steepness"] == 30.0
+    assert scaled["amplitude_gains"] == scaled_gains("amp-wave-phase", 2.0)["amplitude_gains"]

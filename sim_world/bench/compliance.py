@@ -24,18 +24,19 @@ OPEN_LOOP = "serpenoid"
 DEFAULT_SCALES = (0.5, 1.0, 2.0, 5.0, 20.0)
 
 
-def scaled_gains(controller: str, scale: float) -> dict:
-    """Overrides that scale M, B and K of each of ``controller``'s compliant parameters by ``scale``
-    (ValueError for a controller with no eq. (7) gains to scale)."""
+def scaled_gains(controller: str, scale: float, base: dict | None = None) -> dict:
+    """Overrides that scale M, B and K of each of ``controller``'s compliant parameters (with the
+    overrides ``base``, which the result includes) by ``scale`` (ValueError for a controller with no
+    eq. (7) gains to scale)."""
     from head_planner.controller import controller_params
     from head_planner.core.params import ShapeParams
 
     if not (math.isfinite(scale) and scale > 0):
         raise ValueError(f"a stiffness scale must be a positive number, got {scale}")
-    params = controller_params(controller)
+    params = controller_params(controller, base)
     if not isinstance(params, ShapeParams) or not params.compliant:
         raise ValueError(f"controller {controller!r} has no compliant shape parameters to scale")
-    out = {}
+    out = dict(base or {})
     for name in sorted(params.compliant):
         gains = getattr(params, f"{name}_gains")
         out[f"{name}_gains"] = {"mass": gains.mass * scale, "damping": gains.damping * scale,
@@ -96,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=0, metavar="FIRST", help="first seed (default 0: tuning seeds)")
     parser.add_argument("--duration", type=float, default=60.0, help="trial time limit, s (default 60)")
     parser.add_argument("--board", default=DEFAULT_BOARD, choices=board_names(), help=f"default {DEFAULT_BOARD}")
+    parser.add_argument("--base", type=json.loads, default={},
+                        help="JSON overrides of the controller's preset that the scales apply to (default none)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--out", type=Path, default=Path("out/compliance"), metavar="DIR",
                         help="default out/compliance")
@@ -106,7 +109,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--scales has a value twice: {' '.join(f'{s:g}' for s in args.scales)}")
     try:
         arms: dict[str, float | None] = {arm_label(args.controller, s): s for s in args.scales}
-        overrides = {name: scaled_gains(args.controller, s) for name, s in arms.items() if s is not None}
+        if not isinstance(args.base, dict):
+            raise ValueError(f"--base must be a JSON object, got {json.dumps(args.base)}")
+        overrides = {name: scaled_gains(args.controller, s, args.base) for name, s in arms.items() if s is not None}
     except ValueError as err:
         parser.error(str(err))
     arms = {OPEN_LOOP: None, **arms}
@@ -125,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = summarize(results, list(arms), floor)
     command = shlex.join(["snake", "bench", "compliance", "--controller", args.controller, "--scales",
                           *(f"{s:g}" for s in args.scales), "--trials", str(args.trials), "--seeds", str(args.seeds),
-                          "--duration", f"{args.duration:g}", "--board", args.board, "--out", str(args.out)])
+                          "--duration", f"{args.duration:g}", "--board", args.board, "--out", str(args.out),
+                          *(["--base", json.dumps(args.base)] if args.base else [])])
     table = (f"Board {args.board}, seeds {seeds[0]}..{seeds[-1]}, {args.duration:g} s trials; "
              f"K×s scales M, B and K of every compliant parameter of {args.controller}.\n\n"
              + dose_table(rows, results, arms))
