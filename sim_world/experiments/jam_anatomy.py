@@ -17,6 +17,7 @@ the table goes to stdout.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import statistics
 from dataclasses import replace
@@ -28,13 +29,13 @@ SETTLE_S = 5.0  # s: the start's settling, left out of the load medians
 SAMPLE_TICKS = 20  # 0.1 s at 200 Hz
 
 
-def one(job: tuple[str, int, float, float]) -> dict:
+def one(job: tuple[str, int, float, float, dict | None]) -> dict:
     """One trial with its markers and contact loads sampled (a worker)."""
-    controller, seed, duration, window = job
+    controller, seed, duration, window, overrides = job
     from head_planner.body import active_joint_indices
     from sim_world.trial import in_process_source, initial_conditions, make_named_controller, run_loop, trial_config
 
-    config = replace(trial_config(seed), controller=controller, duration=duration)
+    config = replace(trial_config(seed), controller=controller, duration=duration, overrides=overrides)
     init = initial_conditions(config)
     ctrl = make_named_controller(config, init)
     active = active_joint_indices(config.robot.n_modules)
@@ -77,17 +78,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="trial time limit, s (default 60)")
     parser.add_argument("--window", type=float, default=20.0, help="the run's last s judged for repeats (default 20)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--overrides", type=json.loads, default=None, help="JSON gains other than the preset's")
     args = parser.parse_args(argv)
     if args.trials < 1 or args.jobs < 1 or not args.duration > args.window + SETTLE_S or not args.window > 0:
         parser.error("--trials and --jobs must be >= 1, and --duration must exceed --window + 5 s")
-    from head_planner.controller import CONTROLLER_NAMES
+    from head_planner.controller import controller_params
 
-    if args.controller not in CONTROLLER_NAMES:
-        parser.error(f"unknown controller {args.controller!r}; choose from {', '.join(CONTROLLER_NAMES)}")
-    jobs = [(args.controller, s, args.duration, args.window) for s in range(args.seeds, args.seeds + args.trials)]
+    try:
+        controller_params(args.controller, args.overrides)
+    except ValueError as err:
+        parser.error(str(err))
+    jobs = [(args.controller, s, args.duration, args.window, args.overrides)
+            for s in range(args.seeds, args.seeds + args.trials)]
     with get_context("spawn").Pool(args.jobs) as pool:
         rows = pool.map(one, jobs)
-    print(f"{args.controller}, seeds {args.seeds}..{args.seeds + args.trials - 1}, {args.duration:g} s; repeats over "
+    print(f"{args.controller}{' with --overrides' if args.overrides else ''}, seeds {args.seeds}..{args.seeds + args.trials - 1}, {args.duration:g} s; repeats over "
           f"the last {args.window:g} s, loads after {SETTLE_S:g} s (medians)\n")
     print("| seed | outcome | ended (s) | repeat after 1 period (mm) | after 2 (mm) | peg normal force (N) "
           "| contacts | mean \\|τ\\| (N·m) |")
