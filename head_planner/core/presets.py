@@ -34,14 +34,14 @@ _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0,
                                 **_PHASE_GAINS}),
     "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"})}),
-    # The CPGs' gains are the best of their `snake bench tune` studies on the paper board
-    # (docs/results.md, "Tuning"); the shape-based studies kept the shipped gains.
+    # The CPGs' gains are the best of their `snake bench tune` studies on the paper board, 30 trials
+    # of 40 tuning seeds as amp-wave-phase's (docs/results.md, "Tuning").
     "cpg-central": (CPGParams, {"feedback": "central", "coupling": 13.81, "offset_feedback_gain": 1.529,
                                 "amplitude_feedback_gain": 0.01624,
                                 "offset_gains": Admittance(mass=0.05476, damping=0.2232, stiffness=0.1197)}),
-    "cpg-decentral": (CPGParams, {"feedback": "decentral", "coupling": 3.488, "offset_feedback_gain": 0.5013,
-                                  "amplitude_feedback_gain": 0.01001,
-                                  "offset_gains": Admittance(mass=0.2047, damping=0.3400, stiffness=0.4024)}),
+    "cpg-decentral": (CPGParams, {"feedback": "decentral", "coupling": 5.231, "offset_feedback_gain": 0.1967,
+                                  "amplitude_feedback_gain": 0.01295,
+                                  "offset_gains": Admittance(mass=0.07380, damping=0.1117, stiffness=0.1645)}),
 }
 CONTROLLER_NAMES = tuple(_PRESETS)
 
