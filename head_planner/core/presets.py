@@ -36,9 +36,9 @@ _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"})}),
     # The CPGs' gains are the best of their `snake bench tune` studies on the paper board, 30 trials
     # of 40 tuning seeds as amp-wave-phase's (docs/results.md, "Tuning").
-    "cpg-central": (CPGParams, {"feedback": "central", "coupling": 13.81, "offset_feedback_gain": 1.529,
-                                "amplitude_feedback_gain": 0.01624,
-                                "offset_gains": Admittance(mass=0.05476, damping=0.2232, stiffness=0.1197)}),
+    "cpg-central": (CPGParams, {"feedback": "central", "coupling": 3.552, "offset_feedback_gain": 0.6816,
+                                "amplitude_feedback_gain": 0.03629,
+                                "offset_gains": Admittance(mass=0.1287, damping=0.2104, stiffness=0.2739)}),
     "cpg-decentral": (CPGParams, {"feedback": "decentral", "coupling": 5.231, "offset_feedback_gain": 0.1967,
                                   "amplitude_feedback_gain": 0.01295,
                                   "offset_gains": Admittance(mass=0.07380, damping=0.1117, stiffness=0.1645)}),
