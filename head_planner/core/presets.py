@@ -21,7 +21,7 @@ _SPATIAL = frozenset({"amplitude", "omega_s"})
 #: (K 1.2 at ωn 3.1 rad/s, ζ 0.6) that winds up far behind a jam and returns within 2 s of a release.
 #: central and decentral use them too: they differ from it only in the basis. gaussian-amp, amplitude
 #: only, has amp's gains (the ShapeParams defaults).
-_PHASE_GAINS = {"amplitude_gains": Admittance(mass=6.351, damping=36.62, stiffness=24.13),
+_AMP_WAVE_PHASE_GAINS = {"amplitude_gains": Admittance(mass=6.351, damping=36.62, stiffness=24.13),
                 "omega_s_gains": Admittance(mass=0.3602, damping=1.526, stiffness=1.760),
                 "phase_gains": Admittance(mass=0.1268, damping=0.4708, stiffness=1.194)}
 _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
@@ -29,10 +29,10 @@ _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "amp": (ShapeParams, {"basis": "halfwave", "compliant": frozenset({"amplitude"}), "steepness": 23.5}),
     "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL, "steepness": 40.9}),
     "amp-wave-phase": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL | {"phase"}, "steepness": 28.49,
-                                     **_PHASE_GAINS}),
-    "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}, **_PHASE_GAINS}),
+                                     **_AMP_WAVE_PHASE_GAINS}),
+    "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}, **_AMP_WAVE_PHASE_GAINS}),
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0,
-                                **_PHASE_GAINS}),
+                                **_AMP_WAVE_PHASE_GAINS}),
     "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"})}),
     # The CPGs' gains are the best of their `snake bench tune` studies on the paper board, 30 trials
     # of 40 tuning seeds as amp-wave-phase's (docs/results.md, "Tuning").
