@@ -378,9 +378,10 @@ class SnakeWorld:
         else:
             self._disturbance[link] = tuple(float(f) for f in force_xyz)
 
-    def contact_count(self) -> int:
-        """Contact points between the body and pegs right now."""
-        return len(self._client.getContactPoints(self.body))
+    def peg_contacts(self) -> tuple[int, float]:
+        """Contact points between the body and the pegs right now, and their total normal force (N)."""
+        points = self._client.getContactPoints(self.body)
+        return len(points), float(sum(point[9] for point in points))  # 9: the normal force
 
     def close(self) -> None:
         if self._client is not None:

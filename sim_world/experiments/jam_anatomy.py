@@ -33,6 +33,7 @@ def one(job: tuple[str, int, float, float, dict | None]) -> dict:
     """One trial with its markers and contact loads sampled (a worker)."""
     controller, seed, duration, window, overrides = job
     from head_planner.body import active_joint_indices
+    from modules.sea import sea_external_torque
     from sim_world.trial import in_process_source, initial_conditions, make_named_controller, run_loop, trial_config
 
     config = replace(trial_config(seed), controller=controller, duration=duration, overrides=overrides)
@@ -47,9 +48,9 @@ def one(job: tuple[str, int, float, float, dict | None]) -> dict:
         t = (tick + 1) * config.control_dt
         markers.append(at.copy())
         if t >= SETTLE_S:
-            contacts = world._client.getContactPoints(world.body)
-            tau = config.robot.k_spring * (np.array(world.output) - np.array(world.motor))[active]
-            loads.append((sum(c[9] for c in contacts), len(contacts), float(np.mean(np.abs(tau)))))
+            count, force = world.peg_contacts()
+            tau = sea_external_torque(world.motor, world.output, config.robot.k_spring)[active]
+            loads.append((force, count, float(np.mean(np.abs(tau)))))
 
     result = run_loop(config, init, in_process_source(ctrl.step, config.robot, config.control_dt), ctrl.omega_t,
                       on_tick=on_tick)
@@ -66,8 +67,7 @@ def one(job: tuple[str, int, float, float, dict | None]) -> dict:
     else:
         force = count = tau = math.nan
     return {"seed": seed, "escaped": result.escaped, "unstable": result.unstable, "t_end": result.sim_time_s,
-            "repeat_1": repeats[0],
-            "repeat_2": repeats[1], "force": force, "contacts": count, "tau": tau}
+            "repeat_1": repeats[0], "repeat_2": repeats[1], "force": force, "contacts": count, "tau": tau}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
             for s in range(args.seeds, args.seeds + args.trials)]
     with get_context("spawn").Pool(args.jobs) as pool:
         rows = pool.map(one, jobs)
-    print(f"{args.controller}{' with --overrides' if args.overrides else ''}, seeds {args.seeds}..{args.seeds + args.trials - 1}, {args.duration:g} s; repeats over "
+    label = f"{args.controller}{' with --overrides' if args.overrides else ''}"
+    print(f"{label}, seeds {args.seeds}..{args.seeds + args.trials - 1}, {args.duration:g} s; repeats over "
           f"the last {args.window:g} s, loads after {SETTLE_S:g} s (medians)\n")
     print("| seed | outcome | ended (s) | repeat after 1 period (mm) | after 2 (mm) | peg normal force (N) "
           "| contacts | mean \\|τ\\| (N·m) |")
