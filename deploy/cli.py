@@ -20,11 +20,13 @@ contacted. Exit codes: 0 done and healthy, 1 failed (rolled back if it could),
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Iterator
 
 DEFAULT_INVENTORY = "robot.toml"
 
@@ -112,28 +114,33 @@ def _summary(inv, rendered) -> str:
     return "\n".join(lines)
 
 
-def _new_release(args, work: Path, inv, rendered):
-    """Wheels, release id and Stage of the release to push from this tree, or None (reported)."""
+@contextlib.contextmanager
+def _new_release(args) -> Iterator[tuple | None]:
+    """The inventory, a work directory, and the wheels, release id and Stage of the release to
+    push from this tree, for the `with` block; None if the inventory, certificates or wheels
+    are not usable (reported)."""
     from deploy.remote import Stage, release_id
-    wheels = _wheels(args, work)
-    if wheels is None:
-        return None
-    release = release_id(wheels.own)
-    print(_summary(inv, rendered))
-    return wheels, release, Stage(work, inv, rendered, wheels, release)
+    inv, rendered = _load(args.inventory)
+    if inv is None or not _check_certs(inv):
+        yield None
+        return
+    with tempfile.TemporaryDirectory(prefix="snake-deploy-") as tmp:
+        work = Path(tmp)
+        wheels = _wheels(args, work)
+        if wheels is None:
+            yield None
+            return
+        release = release_id(wheels.own)
+        print(_summary(inv, rendered))
+        yield inv, work, wheels, release, Stage(work, inv, rendered, wheels, release)
 
 
 def cmd_plan(args) -> int:
     from deploy.remote import RemoteError, run
-    inv, rendered = _load(args.inventory)
-    if inv is None or not _check_certs(inv):
-        return 2
-    with tempfile.TemporaryDirectory(prefix="snake-deploy-") as tmp:
-        work = Path(tmp)
-        new = _new_release(args, work, inv, rendered)
+    with _new_release(args) as new:
         if new is None:
             return 2
-        wheels, release, stage = new
+        _, work, wheels, release, stage = new
         print(f"would stage and activate release {release} ({wheels.own.name}, deps {wheels.deps_hash})")
         try:
             proc = run(work, stage.write(), "plan", dry=True, verbose=args.verbose)
@@ -178,15 +185,10 @@ def _health(inv, label: str):
 
 
 def cmd_push(args) -> int:
-    inv, rendered = _load(args.inventory)
-    if inv is None or not _check_certs(inv):
-        return 2
-    with tempfile.TemporaryDirectory(prefix="snake-deploy-") as tmp:
-        work = Path(tmp)
-        new = _new_release(args, work, inv, rendered)
+    with _new_release(args) as new:
         if new is None:
             return 2
-        wheels, release, stage = new
+        inv, work, wheels, release, stage = new
         print(f"release {release}: {wheels.own.name} + {len(wheels.deps)} dependency wheels (deps {wheels.deps_hash})")
         inv_py = stage.write()
         if not _phase(work, inv_py, "stage", args.verbose, f"stage {release} on {len(inv.hosts)} hosts"):
