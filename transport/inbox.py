@@ -23,7 +23,7 @@ import zenoh
 
 from transport.messages import DEFAULT_MAX_BYTES
 from transport.runtime import wake_on_stop
-from transport.session import RawSample
+from transport.session import RawSample, Subscription
 
 
 class Delivery(msgspec.Struct, frozen=True):
@@ -33,7 +33,7 @@ class Delivery(msgspec.Struct, frozen=True):
     raw: RawSample
 
 
-class Inbox:
+class Inbox(Subscription):
     """Samples of several subscriptions, in arrival order, with ``get(timeout)``."""
 
     def __init__(self, session: zenoh.Session, capacity: int = 4096, max_bytes: int = DEFAULT_MAX_BYTES):
@@ -106,9 +106,3 @@ class Inbox:
         for _, sub in self._subs:
             sub.undeclare()
         self._subs.clear()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

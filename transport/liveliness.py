@@ -14,6 +14,7 @@ from typing import Mapping
 import zenoh
 
 from transport import keys
+from transport.session import Subscription
 
 #: Token events are rare; a FIFO (never drops a DELETE) far larger than any
 #: robot's process count cannot fill up between polls.
@@ -59,7 +60,7 @@ def alive_modules(table: Table) -> tuple[int, ...]:
     return tuple(sorted(int(i) for i in alive_ids(table, "module")))
 
 
-class LivelinessWatcher:
+class LivelinessWatcher(Subscription):
     """Tracks a robot's tokens (all roles, or one) with history, so existing ones are seen."""
 
     def __init__(self, session: zenoh.Session, robot: str, role: str | None = None):
@@ -100,12 +101,3 @@ class LivelinessWatcher:
 
     def presence(self, role: str, ident: str | int) -> Presence | None:
         return self.table.get((role, str(ident)))
-
-    def close(self) -> None:
-        self._sub.undeclare()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

@@ -107,7 +107,23 @@ def _raw(sample: zenoh.Sample, max_bytes: int) -> RawSample:
     return RawSample(key, sample.payload.to_bytes())
 
 
-class LatestValue:
+class Subscription:
+    """Owns one Zenoh subscriber (``_sub``, or a wrapper that overrides ``close``): ``close()``
+    undeclares it; a context manager that closes."""
+
+    _sub: Any
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class LatestValue(Subscription):
     """Subscriber on ``RingChannel(1)``: ``take()`` gives the newest sample since the last call."""
 
     def __init__(self, session: zenoh.Session, key: str, max_bytes: int = DEFAULT_MAX_BYTES):
@@ -120,17 +136,8 @@ class LatestValue:
         sample = self._sub.try_recv()
         return [] if sample is None else [_raw(sample, self.max_bytes)]
 
-    def close(self) -> None:
-        self._sub.undeclare()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-class LatestPerKey:
+class LatestPerKey(Subscription):
     """Wildcard subscriber giving the newest sample of each key (e.g. all feedback).
 
     One ``RingChannel(1)`` would keep one module's feedback and drop the
@@ -157,15 +164,6 @@ class LatestPerKey:
                 break
             newest[str(sample.key_expr)] = sample
         return [_raw(sample, self.max_bytes) for sample in newest.values()]
-
-    def close(self) -> None:
-        self._sub.undeclare()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 def latest_value_subscriber(session: zenoh.Session, key: str,
@@ -272,7 +270,7 @@ class Decoder:
             del self._gates[stream]
 
 
-class Decoded:
+class Decoded(Subscription):
     """A subscriber (LatestValue or LatestPerKey) seen through a Decoder: valid messages only."""
 
     def __init__(self, source: LatestValue | LatestPerKey, decoder: Decoder):
@@ -295,9 +293,3 @@ class Decoded:
 
     def close(self) -> None:
         self.source.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
