@@ -16,24 +16,30 @@ from head_planner.core.admittance import Admittance
 from head_planner.core.params import CPGParams, ShapeParams, WaveParams
 
 _SPATIAL = frozenset({"amplitude", "omega_s"})
-#: amp-wave-phase's gains: the best of its `snake bench tune` study on the paper board (30 trials of
-#: 40 tuning seeds, docs/results.md, "Tuning"): stiff spatial parameters (K 24 and 1.8), a soft phase
-#: (K 1.2 at ωn 3.1 rad/s, ζ 0.6) that winds up far behind a jam and returns within 2 s of a release.
-#: central and decentral use them too: they differ from it only in the basis. gaussian-amp, amplitude
-#: only, has amp's gains (the ShapeParams defaults).
+#: Each shape-based controller's gains are the best of its `snake bench tune` study on the paper board
+#: (30 trials of 40 tuning seeds, docs/results.md, "Tuning"), rounded to 4 digits. amp-wave-phase's:
+#: stiff spatial parameters (K 24 and 1.8), a soft phase (K 1.2 at ωn 3.1 rad/s, ζ 0.6) that winds up
+#: far behind a jam and returns within 2 s of a release.
 _AMP_WAVE_PHASE_GAINS = {"amplitude_gains": Admittance(mass=6.351, damping=36.62, stiffness=24.13),
-                "omega_s_gains": Admittance(mass=0.3602, damping=1.526, stiffness=1.760),
-                "phase_gains": Admittance(mass=0.1268, damping=0.4708, stiffness=1.194)}
+                         "omega_s_gains": Admittance(mass=0.3602, damping=1.526, stiffness=1.760),
+                         "phase_gains": Admittance(mass=0.1268, damping=0.4708, stiffness=1.194)}
+#: amp's and amp-wave's studies found the same shape: a stiff amplitude (K 22 and 14), ωs as stiff as
+#: amp-wave-phase's. central, decentral and gaussian-amp have the gains of the half-wave controller they
+#: differ from only in the basis, unless their own study found better (central, decentral: below).
+_AMP_GAINS = {"amplitude_gains": Admittance(mass=1.003, damping=20.90, stiffness=22.34)}
+_AMP_WAVE_GAINS = {"amplitude_gains": Admittance(mass=2.440, damping=26.74, stiffness=13.54),
+                   "omega_s_gains": Admittance(mass=0.3641, damping=1.369, stiffness=1.882)}
 _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "serpenoid": (ShapeParams, {"basis": "global", "compliant": frozenset()}),
-    "amp": (ShapeParams, {"basis": "halfwave", "compliant": frozenset({"amplitude"}), "steepness": 23.5}),
-    "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL, "steepness": 40.9}),
+    "amp": (ShapeParams, {"basis": "halfwave", "compliant": frozenset({"amplitude"}), "steepness": 23.41,
+                          **_AMP_GAINS}),
+    "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL, "steepness": 15.29, **_AMP_WAVE_GAINS}),
     "amp-wave-phase": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL | {"phase"}, "steepness": 28.49,
                                      **_AMP_WAVE_PHASE_GAINS}),
     "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}, **_AMP_WAVE_PHASE_GAINS}),
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0,
                                 **_AMP_WAVE_PHASE_GAINS}),
-    "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"})}),
+    "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"}), **_AMP_GAINS}),
     # The CPGs' gains are the best of their `snake bench tune` studies on the paper board, 30 trials
     # of 40 tuning seeds as amp-wave-phase's (docs/results.md, "Tuning").
     "cpg-central": (CPGParams, {"feedback": "central", "coupling": 3.552, "offset_feedback_gain": 0.6816,
