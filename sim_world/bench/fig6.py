@@ -28,6 +28,8 @@ from sim_world.trial import TrialConfig
 
 FIG6_CONTROLLERS = ("cpg-central", "cpg-decentral", "serpenoid", "amp", "amp-wave", "amp-wave-phase",
                     "central", "decentral")
+#: the spacing sweep's: the better CPG and the two half-wave controllers that differ only in the phase
+SPACING_CONTROLLERS = ("cpg-central", "amp-wave", "amp-wave-phase")
 CPG_CONTROLLERS = ("cpg-central", "cpg-decentral")
 EVALUATION_SEED = 10_000
 BOOTSTRAP_RESAMPLES = 10_000
@@ -498,7 +500,7 @@ def fig6_command(args: argparse.Namespace, controllers: list[str]) -> str:
 
 # --------------------------------------------------------------------------- commands
 
-def _common_arguments(parser: argparse.ArgumentParser, out: str) -> None:
+def _common_arguments(parser: argparse.ArgumentParser, out: str, controllers: tuple[str, ...]) -> None:
     parser.add_argument("--seeds", type=int, default=EVALUATION_SEED, metavar="FIRST",
                         help=f"first seed (default {EVALUATION_SEED}: evaluation seeds; below are for tuning)")
     parser.add_argument("--board", default=DEFAULT_BOARD, choices=board_names(),
@@ -506,7 +508,7 @@ def _common_arguments(parser: argparse.ArgumentParser, out: str) -> None:
     parser.add_argument("--out", type=Path, default=Path(out), metavar="DIR", help=f"default {out}")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2, one per core)")
     parser.add_argument("--duration", type=float, default=120.0, help="trial time limit, s (default 120)")
-    parser.add_argument("--controller", action="append", help="repeatable; default: the Fig. 6 set")
+    parser.add_argument("--controller", action="append", help=f"repeatable; default: {' '.join(controllers)}")
 
 
 def _check(parser, args) -> list[str]:
@@ -534,7 +536,7 @@ def fig6_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overrides", action="append", metavar="CONTROLLER=JSON",
                         help="gains other than a controller's preset (repeatable), e.g. a tuning study's best: "
                              "--overrides 'amp-wave-phase={\"steepness\": 30}'")
-    _common_arguments(parser, "out/fig6")
+    _common_arguments(parser, "out/fig6", FIG6_CONTROLLERS)
     args = parser.parse_args(argv)
     controllers = _check(parser, args)
     try:
@@ -605,9 +607,9 @@ def spacing_main(argv: list[str] | None = None) -> int:
                                      description="cycles per metre against peg spacing, per lattice and controller")
     parser.add_argument("--trials", type=int, default=3, help="seeds per point (default 3)")
     parser.add_argument("--spacings", type=float, nargs="+", default=[0.17, 0.19, 0.22, 0.26, 0.30])
-    _common_arguments(parser, "out/spacing")
+    _common_arguments(parser, "out/spacing", SPACING_CONTROLLERS)
     args = parser.parse_args(argv)
-    controllers = args.controller or ["cpg-central", "amp-wave", "amp-wave-phase"]
+    controllers = args.controller or list(SPACING_CONTROLLERS)
     args.controller = controllers
     _check(parser, args)
     seeds = list(range(args.seeds, args.seeds + args.trials))
