@@ -38,7 +38,9 @@ _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
                                      **_AMP_WAVE_PHASE_GAINS}),
     "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}, **_AMP_WAVE_PHASE_GAINS}),
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0,
-                                **_AMP_WAVE_PHASE_GAINS}),
+                                "amplitude_gains": Admittance(mass=4.854, damping=33.71, stiffness=15.44),
+                                "omega_s_gains": Admittance(mass=0.09729, damping=0.6698, stiffness=0.5316),
+                                "phase_gains": Admittance(mass=0.1532, damping=0.5634, stiffness=1.191)}),
     "gaussian-amp": (ShapeParams, {"basis": "gaussian", "compliant": frozenset({"amplitude"}), **_AMP_GAINS}),
     # The CPGs' gains are the best of their `snake bench tune` studies on the paper board, 30 trials
     # of 40 tuning seeds as amp-wave-phase's (docs/results.md, "Tuning").
