@@ -24,8 +24,7 @@ _AMP_WAVE_PHASE_GAINS = {"amplitude_gains": Admittance(mass=6.351, damping=36.62
                          "omega_s_gains": Admittance(mass=0.3602, damping=1.526, stiffness=1.760),
                          "phase_gains": Admittance(mass=0.1268, damping=0.4708, stiffness=1.194)}
 #: amp's and amp-wave's studies found the same shape: a stiff amplitude (K 22 and 14), ωs as stiff as
-#: amp-wave-phase's. central, decentral and gaussian-amp have the gains of the half-wave controller they
-#: differ from only in the basis, unless their own study found better (central, decentral: below).
+#: amp-wave-phase's. gaussian-amp, not in the comparison, has amp's gains (it differs only in the basis).
 _AMP_GAINS = {"amplitude_gains": Admittance(mass=1.003, damping=20.90, stiffness=22.34)}
 _AMP_WAVE_GAINS = {"amplitude_gains": Admittance(mass=2.440, damping=26.74, stiffness=13.54),
                    "omega_s_gains": Admittance(mass=0.3641, damping=1.369, stiffness=1.882)}
@@ -36,7 +35,10 @@ _PRESETS: dict[str, tuple[type, dict[str, Any]]] = {
     "amp-wave": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL, "steepness": 15.29, **_AMP_WAVE_GAINS}),
     "amp-wave-phase": (ShapeParams, {"basis": "halfwave", "compliant": _SPATIAL | {"phase"}, "steepness": 28.49,
                                      **_AMP_WAVE_PHASE_GAINS}),
-    "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"}, **_AMP_WAVE_PHASE_GAINS}),
+    "central": (ShapeParams, {"basis": "global", "compliant": _SPATIAL | {"phase"},
+                              "amplitude_gains": Admittance(mass=2.714, damping=18.53, stiffness=13.04),
+                              "omega_s_gains": Admittance(mass=0.2121, damping=1.278, stiffness=1.502),
+                              "phase_gains": Admittance(mass=0.05367, damping=0.1895, stiffness=0.4222)}),
     "decentral": (ShapeParams, {"basis": "joint", "compliant": _SPATIAL | {"phase"}, "steepness": 200.0,
                                 "amplitude_gains": Admittance(mass=4.854, damping=33.71, stiffness=15.44),
                                 "omega_s_gains": Admittance(mass=0.09729, damping=0.6698, stiffness=0.5316),
