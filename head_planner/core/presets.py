@@ -16,7 +16,7 @@ from head_planner.core.admittance import Admittance
 from head_planner.core.params import CPGParams, ShapeParams, WaveParams
 
 _SPATIAL = frozenset({"amplitude", "omega_s"})
-#: Each shape-based controller's gains are the best of its `snake bench tune` study on the paper board
+#: Each compliant controller of Fig. 6 ships the best gains of its `snake bench tune` study on the paper board
 #: (30 trials of 40 tuning seeds, docs/results.md, "Tuning"), rounded to 4 digits. amp-wave-phase's:
 #: stiff spatial parameters (K 24 and 1.8), a soft phase (K 1.2 at ωn 3.1 rad/s, ζ 0.6) that winds up
 #: far behind a jam and returns within 2 s of a release.
